@@ -21,8 +21,6 @@ DEFINE_bool(lossy, false, "with --to: drop what the convention cannot hold (rota
                           "misalignment, gyro scale, temperature terms) instead of refusing");
 DEFINE_double(at_temp, 25.0, "with --to: evaluate temperature-dependent offsets at this "
                              "temperature (degC)");
-DEFINE_string(device_id, "", "with --from: the device the imported trim belongs to");
-DEFINE_string(serial, "", "with --from: the device's serial number");
 
 namespace trimlab::tools {
 namespace {
@@ -86,12 +84,12 @@ int RunFrom() {
   if (s.ok() && (!FLAGS_trim.empty() || !FLAGS_sensors.empty() || FLAGS_lossy)) {
     s = Status::InvalidInput("--trim, --sensors and --lossy belong to --to");
   }
+  calib::ConvertFromOptions options;
+  if (s.ok()) s = IdentityFromFlags(&options.identity);
   if (s.ok()) s = CheckWritable(FLAGS_output);
   std::string text;
   if (s.ok()) s = ReadFileToString(FLAGS_input, &text);
   if (!s.ok()) return Report("convert", s);
-  calib::ConvertFromOptions options;
-  options.identity = {FLAGS_device_id, FLAGS_serial};
   options.input_name = FLAGS_input;
   nlohmann::json trim;
   std::vector<std::string> notes;
@@ -123,7 +121,7 @@ int RunConvert(const std::vector<std::string>& positional) {
 TRIMLAB_REGISTER_COMMAND(
     convert, "convert", "a trim in NXP, ArduPilot, PX4, x-io Fusion or MATLAB conventions, and back",
     "Usage: trimlab convert --trim TRIM.json --to nxp|ardupilot|px4|fusion|matlab [--output F]\n"
-    "       trimlab convert --from NAME --input F --output TRIM.json [--device-id ID]\n"
+    "       trimlab convert --from NAME --input F --output TRIM.json [--device-id ID] [--serial S]\n"
     "--to writes the same calibration in the tool's own format (printed, or written to --output):\n"
     "  nxp        fV, finvW, fB assignments (magnetometer)\n"
     "  ardupilot  COMPASS_OFS/DIA/ODI, INS_ACCOFFS/ACCSCAL, INS_GYROFFS (.param NAME,VALUE)\n"
@@ -133,6 +131,7 @@ TRIMLAB_REGISTER_COMMAND(
     "What a convention cannot hold is refused with the reason (or dropped with --lossy, and\n"
     "the loss reported). --from reads those formats back (ArduPilot also as NAME VALUE, PX4\n"
     "also as param set lines) into a validated trim file. docs/conventions.md has the sources.",
-    "cmd_convert.cc", (std::vector<std::string>{"trim", "input", "output"}), &RunConvert);
+    "cmd_convert.cc", (std::vector<std::string>{"trim", "input", "output", "device_id", "serial"}),
+    &RunConvert);
 
 }  // namespace trimlab::tools

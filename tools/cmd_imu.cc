@@ -134,7 +134,10 @@ int RunImu(const std::vector<std::string>& positional) {
                                               "' (options start with --)"));
   }
   calib::ImuCalibrationOptions options;
+  calib::TrimSectionInfo info;
   Status s = Options(&options);
+  if (s.ok()) s = IdentityFromFlags(&info.identity);
+  info.replace_identity = FLAGS_force;
   if (s.ok()) s = RequireFlag(FLAGS_output, "output");
   if (s.ok()) s = CheckWritable(FLAGS_output);
   if (s.ok() && !FLAGS_report.empty()) s = CheckWritable(FLAGS_report);
@@ -144,6 +147,11 @@ int RunImu(const std::vector<std::string>& positional) {
   std::vector<std::string> columns = {"t", "ax", "ay", "az"};
   if (options.fit_gyro) columns.insert(columns.end(), {"gx", "gy", "gz"});
   s = LoadCapture(input, columns, "trimlab imu", &capture);
+  // Refuse another device's trim file (or one that is no trim) before the fit, not after it.
+  if (s.ok()) {
+    s = calib::CheckTrimWriteIdentity(FLAGS_output, "the accelerometer and gyroscope sections",
+                                      info, nullptr);
+  }
   if (!s.ok()) return Report("imu", s);
   calib::ImuCalibrationResult result;
   const Status quality = calib::CalibrateImu(capture, options, &result);
@@ -156,7 +164,8 @@ int RunImu(const std::vector<std::string>& positional) {
   // Render the report before writing anything, so a failure cannot leave half the outputs.
   std::string html;
   if (!FLAGS_report.empty()) html = calib::BuildImuReport(capture, result, options).ToHtml();
-  const nlohmann::json provenance_options = {
+  info.provenance.capture = input;
+  info.provenance.options = {
       {"rest_seconds", FLAGS_rest_seconds},   {"gravity", FLAGS_gravity},
       {"fixture", FLAGS_fixture},             {"gyro", FLAGS_gyro},
       {"raw_units", FLAGS_raw_units},         {"accel_lsb_per_g", FLAGS_accel_lsb_per_g},
@@ -167,8 +176,10 @@ int RunImu(const std::vector<std::string>& positional) {
       {"min_temp_span", FLAGS_min_temp_span}};
   // The report first: if it cannot be written, the trim is left untouched.
   if (!FLAGS_report.empty()) s = WriteFileAtomically(FLAGS_report, html);
-  if (s.ok()) s = calib::WriteImuTrim(FLAGS_output, result, options, input, provenance_options);
+  std::vector<std::string> notes;
+  if (s.ok()) s = calib::WriteImuTrim(FLAGS_output, result, options, info, &notes);
   if (!s.ok()) return Report("imu", s);
+  for (const auto& n : notes) Info("note: " + n);
   Info("wrote " + FLAGS_output + (FLAGS_report.empty() ? "" : " and " + FLAGS_report));
   if (!quality.ok()) {
     Info("written despite the failed quality checks (--force)");
@@ -181,8 +192,9 @@ int RunImu(const std::vector<std::string>& positional) {
 
 TRIMLAB_REGISTER_COMMAND(
     imu, "imu", "accelerometer and gyroscope calibration from static poses (no rig, or a fixture)",
-    "Usage: trimlab imu --input CAP.csv --output TRIM.json [--rest-seconds 30] [--gravity 9.80665]\n"
-    "                   [--fixture six-position|POSES.csv] [--report REPORT.html] [--force]\n"
+    "Usage: trimlab imu --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
+    "                   [--rest-seconds 30] [--gravity 9.80665] [--fixture six-position|POSES.csv]\n"
+    "                   [--report REPORT.html] [--force]\n"
     "The capture (t, ax ay az, gx gy gz; SI units or raw counts; optional temp) starts with a\n"
     "rest, then holds the sensor still in many orientations joined by rotations (Tedaldi et al.,\n"
     "ICRA 2014). Static intervals are found by a sweep over multiples of the rest variance; the\n"
@@ -192,7 +204,10 @@ TRIMLAB_REGISTER_COMMAND(
     "gravity direction of every pose is known and the fixture rotation is estimated as well.\n"
     "Too few poses, no rest, no rotation about an axis or clipped samples exit 2 saying what to\n"
     "record; a fit failing the plausible ranges exits 1 and writes nothing unless --force.\n"
-    "The accelerometer and gyroscope sections are merged into TRIM.json (other sections kept).",
-    "cmd_imu.cc", {"input", "output", "report", "force"}, &RunImu);
+    "The accelerometer and gyroscope sections are merged into TRIM.json (other sections kept).\n"
+    "Device identity as for 'trimlab mag': another device's TRIM.json is refused (exit 2, the\n"
+    "file untouched) unless --force re-assigns it; without --device-id the file keeps its device,\n"
+    "or is \"unidentified\" (a note says so).",
+    "cmd_imu.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunImu);
 
 }  // namespace trimlab::tools

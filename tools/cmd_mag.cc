@@ -95,7 +95,10 @@ int RunMag(const std::vector<std::string>& positional) {
                                               "' (options start with --)"));
   }
   calib::MagOptions options;
+  calib::TrimSectionInfo info;
   Status s = Options(&options);
+  if (s.ok()) s = IdentityFromFlags(&info.identity);
+  info.replace_identity = FLAGS_force;
   if (s.ok()) s = RequireFlag(FLAGS_output, "output");
   if (s.ok()) s = CheckWritable(FLAGS_output);
   if (s.ok() && !FLAGS_report.empty()) s = CheckWritable(FLAGS_report);
@@ -106,6 +109,8 @@ int RunMag(const std::vector<std::string>& positional) {
   if (!FLAGS_verbose) FLAGS_minloglevel = std::max(FLAGS_minloglevel, 2);
   Capture capture;
   s = LoadCapture(input, {"mx", "my", "mz"}, "trimlab mag", &capture);
+  // Refuse another device's trim file (or one that is no trim) before the fit, not after it.
+  if (s.ok()) s = calib::CheckTrimWriteIdentity(FLAGS_output, "the magnetometer section", info, nullptr);
   if (!s.ok()) return Report("mag", s);
   calib::MagResult result;
   s = calib::CalibrateMagnetometer(capture, options, &result);
@@ -121,7 +126,6 @@ int RunMag(const std::vector<std::string>& positional) {
   std::string html;
   if (!FLAGS_report.empty()) html = calib::BuildMagReport(capture, result).ToHtml();
 
-  calib::TrimSectionInfo info;
   info.provenance.pipeline = "mag";
   info.provenance.capture = input;
   info.provenance.model = calib::MagModelName(result.model);
@@ -136,10 +140,13 @@ int RunMag(const std::vector<std::string>& positional) {
                              {"field_range_ut", {FLAGS_min_field, FLAGS_max_field}}};
   // The report first: if it cannot be written, the trim is left untouched.
   if (!FLAGS_report.empty()) s = WriteFileAtomically(FLAGS_report, html);
+  std::vector<std::string> notes;
   if (s.ok()) {
-    s = calib::WriteTrimSection(FLAGS_output, "magnetometer", calib::MagTrimSection(result), info);
+    s = calib::WriteTrimSection(FLAGS_output, "magnetometer", calib::MagTrimSection(result), info,
+                                &notes);
   }
   if (!s.ok()) return Report("mag", s);
+  for (const auto& n : notes) Info("note: " + n);
   Info("wrote " + FLAGS_output + (FLAGS_report.empty() ? "" : " and " + FLAGS_report));
   if (!quality.ok()) {
     Info("written despite the failed quality checks (--force)");
@@ -152,15 +159,19 @@ int RunMag(const std::vector<std::string>& positional) {
 
 TRIMLAB_REGISTER_COMMAND(
     mag, "mag", "magnetometer hard/soft-iron calibration (ellipsoid fit, ML, with uncertainties)",
-    "Usage: trimlab mag --input CAP.csv --output TRIM.json [--model auto|hard_iron|diagonal|ellipsoid]\n"
-    "                   [--loss none|huber|cauchy] [--field-strength UT] [--report REPORT.html] [--force]\n"
+    "Usage: trimlab mag --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
+    "                   [--model auto|hard_iron|diagonal|ellipsoid] [--loss none|huber|cauchy]\n"
+    "                   [--field-strength UT] [--report REPORT.html] [--force]\n"
     "Fits calibrated = matrix * (raw - offset) to a capture with mx my mz rotated through many\n"
     "orientations: closed-form ellipsoid fit, then the maximum-likelihood (orthogonal distance) fit\n"
     "with a robust loss, the parameter covariance, sphere coverage and the predicted heading error.\n"
     "With ax ay az and rest poses it also aligns the magnetometer to the accelerometer frame.\n"
     "Captures that cannot support the model (planar motion, too few samples, ...) exit 2 naming the\n"
     "missing motion; a fit failing the quality checks exits 1 and writes nothing unless --force.\n"
-    "The magnetometer section is merged into TRIM.json (other sections are kept).",
-    "cmd_mag.cc", {"input", "output", "report", "force"}, &RunMag);
+    "The magnetometer section is merged into TRIM.json (other sections are kept). The trim is\n"
+    "for the device named by --device-id/--serial; an existing TRIM.json of another device is\n"
+    "refused (exit 2, the file untouched) unless --force re-assigns it. Without --device-id the\n"
+    "file keeps its device, or is \"unidentified\" (a note says so).",
+    "cmd_mag.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunMag);
 
 }  // namespace trimlab::tools

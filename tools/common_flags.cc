@@ -4,7 +4,25 @@ DEFINE_string(input, "", "input capture (CSV, or HDF5 with .h5/.hdf5)");
 DEFINE_string(output, "", "output file (written atomically: temporary file, then rename)");
 DEFINE_string(report, "", "also write a self-contained HTML report with plots to this path");
 DEFINE_string(trim, "", "trim file (JSON): the calibration to apply to the raw samples, or to export, verify or convert");
-DEFINE_bool(force, false, "write the result even when it fails the quality checks (exit code stays 1)");
+DEFINE_string(device_id, "",
+              "the device the trim belongs to (1-64 printable ASCII characters, no quotes or "
+              "backslashes); an existing trim file of another device is refused unless --force; "
+              "empty: keep the file's, or \"unidentified\"");
+DEFINE_string(serial, "", "the device's serial number (optional; same characters and checks as --device-id)");
+DEFINE_bool(force, false,
+            "write the result even when it fails the quality checks (exit code stays 1); mag, "
+            "imu: also re-assign a trim file of another device to --device-id/--serial");
 DEFINE_bool(quiet, false, "print nothing but errors");
 DEFINE_bool(verbose, false, "print solver progress and details");
 DEFINE_uint64(seed, 1, "random seed");
+
+namespace trimlab::tools {
+
+Status IdentityFromFlags(calib::TrimIdentity* identity) {
+  calib::TrimIdentity id{FLAGS_device_id, FLAGS_serial};
+  TRIMLAB_RETURN_IF_ERROR(calib::CheckTrimIdentity(id, "--device-id", "--serial"));
+  *identity = id;
+  return Status::Ok();
+}
+
+}  // namespace trimlab::tools

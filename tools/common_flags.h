@@ -3,11 +3,24 @@
 
 #include <gflags/gflags.h>
 
+#include "trimlab/calib/trim_file.h"
+#include "trimlab/datasets/status.h"
+
 DECLARE_string(input);
 DECLARE_string(output);
 DECLARE_string(report);
 DECLARE_string(trim);
+DECLARE_string(device_id);
+DECLARE_string(serial);
 DECLARE_bool(force);
 DECLARE_bool(quiet);
 DECLARE_bool(verbose);
 DECLARE_uint64(seed);
+
+namespace trimlab::tools {
+
+// The device identity of --device-id and --serial (empty fields: not given), checked against the
+// trim format's character rules (kInvalidInput naming the flag).
+Status IdentityFromFlags(calib::TrimIdentity* identity);
+
+}  // namespace trimlab::tools

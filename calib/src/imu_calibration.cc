@@ -934,36 +934,14 @@ nlohmann::json GyroscopeSection(const ImuCalibrationResult& r, const ImuCalibrat
 }
 
 Status WriteImuTrim(const std::string& path, const ImuCalibrationResult& r,
-                    const ImuCalibrationOptions& o, const std::string& capture_name,
-                    const nlohmann::json& provenance_options) {
-  nlohmann::json trim;
-  std::string existing;
-  if (ReadFileToString(path, &existing).ok()) {
-    TRIMLAB_RETURN_IF_ERROR(ParseTrimText(existing, path, &trim).WithPrefix(
-        "refusing to overwrite an existing file that is not a valid trim"));
-  } else {
-    trim = NewTrim();
-  }
-  const std::string created = TrimTimestampNow();
-  auto provenance = [&]() {
-    return nlohmann::json{{"pipeline", "imu"},
-                          {"capture", capture_name.empty() ? kUnrecorded : capture_name},
-                          {"model", MethodName(r.fixture)},
-                          {"options", provenance_options.is_object() ? provenance_options
-                                                                     : nlohmann::json::object()},
-                          {"created", created},
-                          {"tool_version", TrimToolVersion()}};
-  };
-  nlohmann::json accel = AccelerometerSection(r, o);
-  accel["provenance"] = provenance();
-  trim["accelerometer"] = accel;
-  if (r.gyro_fitted) {
-    nlohmann::json gyro = GyroscopeSection(r, o);
-    gyro["provenance"] = provenance();
-    trim["gyroscope"] = gyro;
-  }
-  trim["tool_version"] = TrimToolVersion();
-  return WriteTrimFile(path, trim);
+                    const ImuCalibrationOptions& o, const TrimSectionInfo& info,
+                    std::vector<std::string>* notes) {
+  TrimSectionInfo i = info;
+  if (i.provenance.pipeline.empty()) i.provenance.pipeline = "imu";
+  if (i.provenance.model.empty()) i.provenance.model = MethodName(r.fixture);
+  nlohmann::json sections = {{"accelerometer", AccelerometerSection(r, o)}};
+  if (r.gyro_fitted) sections["gyroscope"] = GyroscopeSection(r, o);
+  return WriteTrimSections(path, sections, i, notes);
 }
 
 Status ReadPoseFile(const std::string& path, std::vector<Eigen::Vector3d>* directions) {

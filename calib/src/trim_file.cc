@@ -9,6 +9,8 @@
 #include <set>
 #include <vector>
 
+#include <sys/stat.h>
+
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -51,9 +53,7 @@ Status ReadNumbers(const json& j, const std::string& where, size_t count, double
 
 // Device ids and serials: 1..64 printable ASCII characters without quotes or backslashes (they
 // are embedded in C headers and the blob as they are), no leading or trailing space.
-Status CheckDeviceString(const json& j, const std::string& where) {
-  if (!j.is_string()) return Bad(where, "must be a string");
-  const std::string s = j.get<std::string>();
+Status CheckDeviceString(const std::string& s, const std::string& where) {
   if (s.empty() || s.size() > static_cast<size_t>(kMaxDeviceStringLength)) {
     return Bad(where, "must have 1 to " + std::to_string(kMaxDeviceStringLength) +
                           " characters (has " + std::to_string(s.size()) + ")");
@@ -65,6 +65,11 @@ Status CheckDeviceString(const json& j, const std::string& where) {
   }
   if (s.front() == ' ' || s.back() == ' ') return Bad(where, "must not start or end with a space");
   return Status::Ok();
+}
+
+Status CheckDeviceString(const json& j, const std::string& where) {
+  if (!j.is_string()) return Bad(where, "must be a string");
+  return CheckDeviceString(j.get<std::string>(), where);
 }
 
 Status CheckTimestamp(const json& j, const std::string& where) {
@@ -415,47 +420,162 @@ Status WriteTrimFile(const std::string& path, const json& trim) {
   return WriteFileAtomically(path, trim.dump(2) + "\n");
 }
 
+Status CheckTrimIdentity(const TrimIdentity& identity, const std::string& device_id_name,
+                         const std::string& serial_name) {
+  if (!identity.device_id.empty()) {
+    TRIMLAB_RETURN_IF_ERROR(CheckDeviceString(identity.device_id, device_id_name));
+    if (identity.device_id == kUnidentifiedDevice) {
+      return Bad(device_id_name, std::string("'") + kUnidentifiedDevice +
+                                     "' is reserved for trims written without a device id");
+    }
+  }
+  if (!identity.serial.empty()) {
+    TRIMLAB_RETURN_IF_ERROR(CheckDeviceString(identity.serial, serial_name));
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+std::string DescribeIdentity(const std::string& device_id, const std::string& serial) {
+  std::string d = device_id.empty() ? std::string() : "device '" + device_id + "'";
+  if (!serial.empty()) d += (d.empty() ? "serial '" : " (serial '") + serial + (d.empty() ? "'" : "')");
+  return d;
+}
+
+// MergeTrimIdentity; `existing` is false for a document just made for a new file (no notes about
+// adopting or replacing then).
+Status MergeIdentity(const TrimIdentity& want, bool replace, const std::string& path,
+                     const std::string& what, bool existing, json* trim,
+                     std::vector<std::string>* notes) {
+  TRIMLAB_RETURN_IF_ERROR(CheckTrimIdentity(want));
+  const std::string have_id = (*trim)["device_id"].get<std::string>();
+  const std::string have_serial =
+      trim->contains("serial") ? (*trim)["serial"].get<std::string>() : std::string();
+  const bool unidentified = have_id == kUnidentifiedDevice;
+  const bool id_differs = !want.device_id.empty() && !unidentified && have_id != want.device_id;
+  const bool serial_differs =
+      !want.serial.empty() && !have_serial.empty() && have_serial != want.serial;
+  auto note = [&](const std::string& n) {
+    if (notes != nullptr) notes->push_back(n);
+  };
+  if (id_differs || serial_differs) {
+    const std::string have = DescribeIdentity(have_id, have_serial);
+    const std::string given = DescribeIdentity(want.device_id, want.serial);
+    if (!replace) {
+      return Bad(path, "belongs to " + have + "; refusing to write " + what + " for " + given +
+                           " (the file is left as it was: write to another file, or re-assign "
+                           "this one with --force)");
+    }
+    note(path + " belonged to " + have + " and is re-assigned to " + given +
+         " (--force): sections already in it were made for " + have);
+  } else if (existing && unidentified && !want.device_id.empty()) {
+    note(path + std::string(" was \"") + kUnidentifiedDevice + "\": it now belongs to device '" +
+         want.device_id + "', with the sections already in it");
+  }
+  if (!want.device_id.empty()) (*trim)["device_id"] = want.device_id;
+  if (!want.serial.empty()) (*trim)["serial"] = want.serial;
+  if (want.device_id.empty()) {
+    const std::string now = (*trim)["device_id"].get<std::string>();
+    if (now == kUnidentifiedDevice) {
+      note("no --device-id given: " + path + " is \"" + kUnidentifiedDevice +
+           "\" (name the device with --device-id, optionally --serial)");
+    } else {
+      note("no --device-id given: " + path + " keeps device '" + now + "'");
+    }
+  }
+  return Status::Ok();
+}
+
+bool PathExists(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+// Reads the trim to merge into: the existing file (which must be a valid trim), or a new
+// document when there is none.
+Status ReadTrimForMerge(const std::string& path, const std::string& created, json* trim,
+                        bool* existing) {
+  *existing = PathExists(path);
+  if (!*existing) {
+    *trim = NewTrim({}, created);
+    return Status::Ok();
+  }
+  std::string text;
+  TRIMLAB_RETURN_IF_ERROR(ReadFileToString(path, &text).WithPrefix(
+      "refusing to overwrite an existing trim file that cannot be read"));
+  return ParseTrimText(text, path, trim)
+      .WithPrefix("refusing to overwrite an existing file that is not a valid trim");
+}
+
+std::string SectionList(const json& sections) {
+  std::string what;
+  size_t i = 0;
+  for (auto it = sections.begin(); it != sections.end(); ++it, ++i) {
+    if (i > 0) what += i + 1 == sections.size() ? " and " : ", ";
+    what += it.key();
+  }
+  return "the " + what + (sections.size() == 1 ? " section" : " sections");
+}
+
+}  // namespace
+
+Status MergeTrimIdentity(const TrimIdentity& identity, bool replace, const std::string& path,
+                         const std::string& what, json* trim, std::vector<std::string>* notes) {
+  return MergeIdentity(identity, replace, path, what, /*existing=*/true, trim, notes);
+}
+
+Status CheckTrimWriteIdentity(const std::string& path, const std::string& what,
+                              const TrimSectionInfo& info, std::vector<std::string>* notes) {
+  json trim;
+  bool existing = false;
+  // A file that is no valid trim is refused by the write itself (after the job, whose own errors
+  // come first); only the identity is checked ahead.
+  if (!ReadTrimForMerge(path, TrimTimestampNow(), &trim, &existing).ok()) return Status::Ok();
+  return MergeIdentity(info.identity, info.replace_identity, path, what, existing, &trim, notes);
+}
+
+Status WriteTrimSections(const std::string& path, const json& sections,
+                         const TrimSectionInfo& info, std::vector<std::string>* notes) {
+  if (!sections.is_object() || sections.empty()) {
+    return Bad(path, "no sections to write");
+  }
+  for (auto it = sections.begin(); it != sections.end(); ++it) {
+    if (it.key().empty() || IsTrimMetadataKey(it.key())) {
+      return Bad(path, "'" + it.key() + "' cannot be a section name");
+    }
+    if (!it.value().is_object()) return Bad(path + ": " + it.key(), "a section must be an object");
+  }
+  const std::string created = info.created.empty() ? TrimTimestampNow() : info.created;
+  json trim;
+  bool existing = false;
+  TRIMLAB_RETURN_IF_ERROR(ReadTrimForMerge(path, created, &trim, &existing));
+  std::vector<std::string> local;
+  TRIMLAB_RETURN_IF_ERROR(MergeIdentity(info.identity, info.replace_identity, path,
+                                        SectionList(sections), existing, &trim, &local));
+  const TrimProvenance& p = info.provenance;
+  for (auto it = sections.begin(); it != sections.end(); ++it) {
+    json s = it.value();
+    s["provenance"] = {{"pipeline", p.pipeline.empty() ? PipelineForKey(it.key()) : p.pipeline},
+                       {"capture", p.capture.empty() ? kUnrecorded : p.capture},
+                       {"model", p.model.empty() ? kUnrecorded : p.model},
+                       {"options", p.options.is_object() ? p.options : json::object()},
+                       {"created", created},
+                       {"tool_version", TrimToolVersion()}};
+    trim[it.key()] = s;
+  }
+  trim["tool_version"] = TrimToolVersion();
+  TRIMLAB_RETURN_IF_ERROR(WriteTrimFile(path, trim));
+  if (notes != nullptr) notes->insert(notes->end(), local.begin(), local.end());
+  return Status::Ok();
+}
+
 Status WriteTrimSection(const std::string& path, const std::string& key, const json& section,
-                        const TrimSectionInfo& info) {
+                        const TrimSectionInfo& info, std::vector<std::string>* notes) {
   if (key.empty() || IsTrimMetadataKey(key)) {
     return Bad(path, "'" + key + "' cannot be a section name");
   }
-  if (!section.is_object()) return Bad(path + ": " + key, "a section must be an object");
-  const std::string created = info.created.empty() ? TrimTimestampNow() : info.created;
-  json trim;
-  std::string existing;
-  if (ReadFileToString(path, &existing).ok()) {
-    TRIMLAB_RETURN_IF_ERROR(ParseTrimText(existing, path, &trim).WithPrefix(
-        "refusing to overwrite an existing file that is not a valid trim"));
-    const std::string file_device = trim["device_id"].get<std::string>();
-    const std::string& want = info.identity.device_id;
-    if (!want.empty() && file_device != want && file_device != kUnidentifiedDevice) {
-      return Bad(path, "belongs to device '" + file_device + "'; refusing to add a " + key +
-                           " section for device '" + want + "' (write to another file)");
-    }
-    if (!want.empty()) trim["device_id"] = want;
-    if (!info.identity.serial.empty()) {
-      if (trim.contains("serial") && trim["serial"] != info.identity.serial) {
-        return Bad(path, "has serial '" + trim["serial"].get<std::string>() +
-                             "'; refusing to add a section for serial '" +
-                             info.identity.serial + "'");
-      }
-      trim["serial"] = info.identity.serial;
-    }
-  } else {
-    trim = NewTrim(info.identity, created);
-  }
-  json s = section;
-  const TrimProvenance& p = info.provenance;
-  s["provenance"] = {{"pipeline", p.pipeline.empty() ? PipelineForKey(key) : p.pipeline},
-                     {"capture", p.capture.empty() ? kUnrecorded : p.capture},
-                     {"model", p.model.empty() ? kUnrecorded : p.model},
-                     {"options", p.options.is_object() ? p.options : json::object()},
-                     {"created", created},
-                     {"tool_version", TrimToolVersion()}};
-  trim[key] = s;
-  trim["tool_version"] = TrimToolVersion();
-  return WriteTrimFile(path, trim);
+  return WriteTrimSections(path, json{{key, section}}, info, notes);
 }
 
 Status WriteTrimSection(const std::string& path, const std::string& key, const json& section) {

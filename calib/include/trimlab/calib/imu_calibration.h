@@ -32,6 +32,7 @@
 #include <nlohmann/json.hpp>
 
 #include "trimlab/calib/report.h"
+#include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/trim.h"
@@ -219,12 +220,13 @@ nlohmann::json GyroscopeSection(const ImuCalibrationResult& result,
                                 const ImuCalibrationOptions& options);
 
 // Writes the "accelerometer" section (and "gyroscope" when it was fitted) into the trim file at
-// `path` in one atomic write: a missing file is created, an existing valid trim keeps its other
-// sections (magnetometer, ...), an existing file that is not a valid trim is left untouched and
-// reported. `capture_name` and `provenance_options` go into each section's "provenance".
+// `path` in one atomic write (WriteTrimSections): a missing file is created, an existing valid
+// trim keeps its other sections (magnetometer, ...), an existing file that is not a valid trim or
+// belongs to another device is left untouched and reported. `info` gives the device identity and
+// the provenance (capture, options); its pipeline and model default to "imu" and the method.
 Status WriteImuTrim(const std::string& path, const ImuCalibrationResult& result,
-                    const ImuCalibrationOptions& options, const std::string& capture_name,
-                    const nlohmann::json& provenance_options);
+                    const ImuCalibrationOptions& options, const TrimSectionInfo& info,
+                    std::vector<std::string>* notes = nullptr);
 
 // Reads a pose file: CSV with columns ux, uy, uz (the direction the accelerometer reads at rest
 // in the fixture frame, any length), one row per pose in recording order.

@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -35,7 +36,8 @@ bool IsTrimMetadataKey(const std::string& key);
 // "accelerometer", "gyroscope", "magnetometer".
 bool IsSensorSectionKey(const std::string& key);
 
-// Which device a trim belongs to. An empty device_id means "keep the file's, or unidentified".
+// Which device a trim belongs to. An empty field means "not given": keep the file's (a new file
+// gets device_id "unidentified" and no serial).
 struct TrimIdentity {
   std::string device_id;
   std::string serial;  // optional
@@ -51,9 +53,32 @@ struct TrimProvenance {
 
 struct TrimSectionInfo {
   TrimIdentity identity;
+  // An existing file whose device_id or serial differs from `identity` is refused (the file is
+  // left untouched); with replace_identity it is re-assigned to `identity` instead (with a note).
+  bool replace_identity = false;
   TrimProvenance provenance;
   std::string created;  // ISO 8601 UTC time stamp; empty: now
 };
+
+// Checks given identity strings (the device_id and serial rules of docs/trim-format.md); empty
+// fields are "not given" and pass. Messages name the fields as `device_id_name`/`serial_name`.
+Status CheckTrimIdentity(const TrimIdentity& identity, const std::string& device_id_name = "device_id",
+                         const std::string& serial_name = "serial");
+
+// Applies `identity` to the trim document `trim` read from `path` (docs/trim-format.md,
+// "Device identity when writing"): a given field that matches, or fills an unidentified/absent
+// one, is taken; one that differs is an InvalidInput naming the file and both identities, unless
+// `replace` (then it is replaced, with a note). Fields not given keep the file's; a note says
+// when the result is still unidentified. `what` names the section(s) being written, for messages.
+Status MergeTrimIdentity(const TrimIdentity& identity, bool replace, const std::string& path,
+                         const std::string& what, nlohmann::json* trim,
+                         std::vector<std::string>* notes);
+
+// The identity checks of MergeTrimIdentity for writing `what` with `info` into `path`, without
+// writing. A missing file, and one that is no valid trim (the write itself refuses that), pass.
+// Tools call it before a long calibration so that a refusal comes first.
+Status CheckTrimWriteIdentity(const std::string& path, const std::string& what,
+                              const TrimSectionInfo& info, std::vector<std::string>* notes);
 
 // Reads and validates a trim file: every check of ValidateTrim, plus JSON syntax (with line and
 // column) and duplicate keys.
@@ -71,10 +96,16 @@ nlohmann::json NewTrim(const TrimIdentity& identity = {}, const std::string& cre
 
 // Puts `section` under `key` in the trim at `path` (created when missing, other sections kept)
 // and writes it atomically, after validating the result. An existing file that is not a valid
-// trim, or that belongs to another device, is an error and stays untouched. The section's
-// "provenance" is set from `info` (with its creation time and this tool's version).
+// trim, or that belongs to another device (MergeTrimIdentity), is an error and stays untouched.
+// The section's "provenance" is set from `info` (with its creation time and this tool's
+// version). Notes on the identity (unidentified, adopted, replaced) go to `notes` when given.
 Status WriteTrimSection(const std::string& path, const std::string& key,
-                        const nlohmann::json& section, const TrimSectionInfo& info);
+                        const nlohmann::json& section, const TrimSectionInfo& info,
+                        std::vector<std::string>* notes = nullptr);
+// As WriteTrimSection for several sections in one atomic write: `sections` is an object of
+// key -> section, each given the same provenance.
+Status WriteTrimSections(const std::string& path, const nlohmann::json& sections,
+                         const TrimSectionInfo& info, std::vector<std::string>* notes = nullptr);
 // As above with provenance taken from section["provenance"] when the pipeline put one there, and
 // "unrecorded" for what it did not record; the device stays the file's, or "unidentified".
 Status WriteTrimSection(const std::string& path, const std::string& key,
