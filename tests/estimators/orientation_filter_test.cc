@@ -180,15 +180,28 @@ TEST(OrientationFilter, HandlesSampleRateChange) {
   EXPECT_LT(worst, 2.0);
 }
 
+// Float against double over 60 s with a rest (rest detection, bias update), linear acceleration
+// and a magnetic disturbance (reference learning, rejection, recovery), so every discrete
+// decision is exercised. Float rounds each strapdown step at about 2^-24 ~ 6e-8 rad; as a random
+// walk over 6000 steps that is 6e-8 * sqrt(6000) ~ 5e-6 rad ~ 3e-4 deg, and the corrections keep
+// both precisions on the same measurements. A decision taken one sample apart (a duration summed
+// in float reaching its threshold a sample late) costs 0.05-0.3 deg for a while: the tolerance,
+// 0.005 deg (about 15 times the rounding walk), tells the two apart.
 TEST(OrientationFilter, FloatAgreesWithDouble) {
   MotionConfig c;
   c.seed = 13;
+  c.rest_s = 3.0;
   c.linear_accel = 1.0;
+  c.disturbance_ut = Eigen::Vector3d(20.0, -15.0, 5.0);
+  c.disturbance_start = 30.0;
+  c.disturbance_end = 35.0;
   MotionGenerator gen(c);
   OrientationFilter<double> fd(OrientationFilterParams<double>::Default(), gen.dt());
   OrientationFilter<float> ff(OrientationFilterParams<double>::Default().cast<float>(),
                               static_cast<float>(gen.dt()));
   double worst = 0, worst_bias = 0;
+  uint32_t seen = 0;
+  int flag_mismatches = 0;
   for (int i = 0; i < 6000; ++i) {
     const Sample s = gen.Next();
     fd.UpdateMarg(s.gyro, s.accel, s.mag, gen.dt());
@@ -196,9 +209,14 @@ TEST(OrientationFilter, FloatAgreesWithDouble) {
                   static_cast<float>(gen.dt()));
     worst = std::max(worst, AngleDeg(fd.quaternion(), ff.quaternion().cast<double>().normalized()));
     worst_bias = std::max(worst_bias, (fd.gyro_bias() - ff.gyro_bias().cast<double>()).norm());
+    seen |= fd.flags();
+    if (fd.flags() != ff.flags()) ++flag_mismatches;
   }
-  EXPECT_LT(worst, 0.05);             // deg, after 6000 float updates
-  EXPECT_LT(worst_bias, 0.01 * kDeg);  // rad/s
+  EXPECT_TRUE(seen & kOrientationRest);
+  EXPECT_TRUE(seen & kOrientationMagRejected);
+  EXPECT_EQ(flag_mismatches, 0);       // every decision on the same sample
+  EXPECT_LT(worst, 0.005);             // deg
+  EXPECT_LT(worst_bias, 1e-4 * kDeg);  // rad/s
 }
 
 TEST(OrientationFilter, UpdateDoesNotAllocate) {

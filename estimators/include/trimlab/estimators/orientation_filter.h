@@ -11,9 +11,11 @@
 //
 //   * q_inertial_sensor is the pure strapdown integral of the bias-corrected gyroscope: it defines
 //     an "almost inertial" frame I that only drifts with the residual gyroscope error.
-//   * The accelerometer is rotated into I and low-pass filtered there (time constant
-//     accel_filter_tau). In I, gravity is nearly constant while the sensor moves, so the filter
-//     averages out linear acceleration without lagging the motion.
+//   * The accelerometer is rotated into I and low-pass filtered there by a second-order
+//     Butterworth filter (low-frequency lag accel_filter_tau). In I, gravity is nearly constant
+//     while the sensor moves, so the filter averages out linear acceleration without lagging the
+//     motion; its output is the filter's measurement of the tilt (small residual noise, so the
+//     tilt follows it closely: the frequency shaping happens once, in the low-pass).
 //   * q_earth_inertial is corrected by a Kalman filter whose error state is
 //       x = [dtheta (3, earth frame, true = Exp(dtheta) (x) estimate), db (3, sensor frame)],
 //     with dtheta' = -R_earth_sensor db - R_earth_sensor n_gyro and db' = n_bias_walk.
@@ -186,10 +188,12 @@ struct OrientationFilterParams {
   T gyro_bias_sigma_init = T(0.5 * 0.017453292519943295);
   T gyro_bias_max = T(2.0 * 0.017453292519943295);
   // Accelerometer: error of the low-pass filtered specific force against gravity, m/s^2 (1 sigma
-  // per update; mostly unfiltered linear acceleration), and the low-pass time constant in the
-  // almost inertial frame, s (0 = no filter).
-  T accel_noise = T(0.3);
-  T accel_filter_tau = T(1.0);
+  // per update: what is left of linear acceleration and sensor noise after the low-pass), and
+  // the low-pass lag in the almost inertial frame, s: a second-order Butterworth filter whose
+  // low-frequency group delay is accel_filter_tau (natural frequency sqrt(2) / tau, cut-off
+  // sqrt(2) / (2 pi tau) Hz); 0 = no filter (the raw accelerometer, accel_noise its raw noise).
+  T accel_noise = T(0.01);
+  T accel_filter_tau = T(2.5);
   // Acceleration gating: the accelerometer noise is inflated by (1 + (d / accel_gate)^2), where d
   // is the low-pass RMS of |f| - gravity (m/s^2). Larger values gate less.
   T accel_gate = T(10.0);
@@ -266,6 +270,8 @@ struct OrientationFilterCoefficients {
   T r_accel = T(0);     // rad^2: (accel_noise / gravity)^2
   T r_rest = T(0);      // (rad/s)^2: rest bias measurement, gyro_noise_density^2 / dt
   T k_accel = T(1);     // low-pass gains dt / (tau + dt)
+  T k_accel_pos = T(0);  // accelerometer low-pass (second order): dt * 2 / tau^2, 1/s
+  T k_accel_vel = T(0);  // dt * 2 / tau (0 and 0: no filter)
   T k_rest = T(1);
   T k_mag_current = T(1);
   T k_mag_ref = T(1);
@@ -281,6 +287,15 @@ struct OrientationFilterCoefficients {
     c.r_accel = s * s;
     c.r_rest = p.gyro_noise_density * p.gyro_noise_density / dt;
     c.k_accel = dt / (p.accel_filter_tau + dt);
+    if (p.accel_filter_tau > T(0)) {
+      // x'' = w^2 (u - x) - 2 zeta w x' with zeta = 1/sqrt(2), w = sqrt(2) / tau: w^2 = 2 / tau^2,
+      // 2 zeta w = 2 / tau (docs/filters.md, "Accelerometer low-pass").
+      c.k_accel_pos = T(2) * dt / (p.accel_filter_tau * p.accel_filter_tau);
+      c.k_accel_vel = T(2) * dt / p.accel_filter_tau;
+    } else {
+      c.k_accel_pos = T(0);
+      c.k_accel_vel = T(0);
+    }
     c.k_rest = dt / (p.rest_filter_tau + dt);
     c.k_mag_current = dt / (p.mag_current_tau + dt);
     c.k_mag_ref = dt / (p.mag_ref_tau + dt);
@@ -299,6 +314,7 @@ struct OrientationFilterState {
   Vec3 gyro_bias = Vec3::Zero();                         // rad/s, sensor frame
   Eigen::Matrix<T, 6, 6> covariance = Eigen::Matrix<T, 6, 6>::Zero();  // [dtheta, db]
   Vec3 accel_lp_inertial = Vec3::Zero();                 // filtered specific force in I, m/s^2
+  Vec3 accel_lp_rate_inertial = Vec3::Zero();            // its rate of change (low-pass state), m/s^3
   T accel_dev2_lp = T(0);                                // low-pass (|f| - g)^2, (m/s^2)^2
   // Rest detection.
   Vec3 rest_gyro_lp = Vec3::Zero();
@@ -377,6 +393,7 @@ class OrientationFilter {
     state_.q_inertial_sensor = Quat(T(1), T(0), T(0), T(0));
     state_.q_earth_inertial = oi::AlignFromVectors(accel, mag, use_mag, params_.declination);
     state_.accel_lp_inertial = accel;
+    state_.accel_lp_rate_inertial.setZero();
     state_.rest_gyro_lp.setZero();
     state_.rest_accel_lp = accel;
     Mat6& p = state_.covariance;
@@ -415,20 +432,27 @@ class OrientationFilter {
     const Coefficients& c = coeffs_;
 
     // ---- prediction: strapdown in I, covariance with dtheta' = -R db -------------------------
-    // R_earth_sensor after the strapdown step serves the covariance step, the outputs and the
-    // magnetometer (the corrections change it by far less than the measurement noise).
-    Mat3 r_es;
+    // The rotation matrices of the two factors after the strapdown step, and their product
+    // R_earth_sensor, which serves the covariance step, the outputs and the magnetometer (the
+    // corrections change it by far less than the measurement noise).
     if (gyro_ok) {
       state_.time += dt;
       const Vec3 w = gyro - state_.gyro_bias;
       state_.q_inertial_sensor =
           oi::Normalized(oi::Mul(state_.q_inertial_sensor, oi::ExpRotationVector<T>(w * dt)));
-      r_es = oi::ToMatrix(quaternion());
+    }
+    const Mat3 r_is = oi::ToMatrix(state_.q_inertial_sensor);
+    Mat3 r_ei = oi::ToMatrix(state_.q_earth_inertial);
+    const Mat3 r_es = r_ei * r_is;
+    if (gyro_ok) {
+      const Vec3 w = gyro - state_.gyro_bias;
       Mat6& p = state_.covariance;
-      const Mat3 a = r_es * (-dt);                       // d dtheta / d db
-      const Mat3 m = a * p.template block<3, 3>(3, 3);   // A P_bb
-      const Mat3 apb = a * p.template block<3, 3>(3, 0); // A P_b theta
-      p.template block<3, 3>(0, 0) += apb + apb.transpose() + m * a.transpose();
+      // With A = d dtheta / d db = -R dt: P_tt += A P_bt + P_tb A' + A P_bb A' = X + X' with
+      // X = A (P_tb + A P_bb / 2)' (two 3x3 products instead of three; exactly symmetric).
+      const Mat3 a = r_es * (-dt);
+      const Mat3 m = a * p.template block<3, 3>(3, 3);  // A P_bb
+      const Mat3 x = a * (p.template block<3, 3>(0, 3) + T(0.5) * m).transpose();
+      p.template block<3, 3>(0, 0) += x + x.transpose();
       p.template block<3, 3>(0, 3) += m;
       p.template block<3, 3>(3, 0) = p.template block<3, 3>(0, 3).transpose();
       const T q_att = c.q_attitude + c.q_rate * w.squaredNorm();
@@ -436,8 +460,6 @@ class OrientationFilter {
         p(i, i) += q_att;
         p(3 + i, 3 + i) += c.q_bias;
       }
-    } else {
-      r_es = oi::ToMatrix(quaternion());
     }
 
     // ---- rest detection and bias measurement -------------------------------------------------
@@ -450,22 +472,30 @@ class OrientationFilter {
       const bool still = dg < thg * thg && da < tha * tha &&
                          state_.rest_gyro_lp.cwiseAbs().maxCoeff() < params_.gyro_bias_max;
       state_.rest_time = still ? state_.rest_time + dt : T(0);
-      state_.rest = state_.rest_time >= params_.rest_min_time;
+      state_.rest = Reached(state_.rest_time, params_.rest_min_time, dt);
       if (state_.rest) {
         state_.flags |= kOrientationRest;
         BiasUpdate(state_.rest_gyro_lp, c.r_rest);
+        r_ei = oi::ToMatrix(state_.q_earth_inertial);  // the bias update also corrected q_EI
       }
     }
 
     // ---- inclination from the accelerometer filtered in I ------------------------------------
     if (accel_ok) {
-      const Mat3 r_is = oi::ToMatrix(state_.q_inertial_sensor);
-      state_.accel_lp_inertial += c.k_accel * (r_is * accel - state_.accel_lp_inertial);
+      // Second-order low-pass in I, semi-implicit Euler steps of x'' = w^2 (u - x) - 2 zeta w x'
+      // (the increments are small, so float keeps its precision; the DC gain is exactly one).
+      if (c.k_accel_vel > T(0)) {
+        state_.accel_lp_rate_inertial += c.k_accel_pos * (r_is * accel - state_.accel_lp_inertial) -
+                                         c.k_accel_vel * state_.accel_lp_rate_inertial;
+        state_.accel_lp_inertial += c.dt * state_.accel_lp_rate_inertial;
+      } else {
+        state_.accel_lp_inertial = r_is * accel;
+      }
       const T dev = sqrt(a2) - params_.gravity;
       state_.accel_dev2_lp += c.k_accel * (dev * dev - state_.accel_dev2_lp);
       const T inflate = T(1) + state_.accel_dev2_lp * c.inv_gate2;
       if (inflate > T(2)) state_.flags |= kOrientationAccelGated;
-      const Vec3 f_e = oi::ToMatrix(state_.q_earth_inertial) * state_.accel_lp_inertial;
+      const Vec3 f_e = r_ei * state_.accel_lp_inertial;
       const Vec3 u = f_e / sqrt(f_e.squaredNorm());
       // Rotation vector (horizontal) that takes u onto up: axis u x z, angle acos(u_z).
       const T s2 = u.x() * u.x() + u.y() * u.y();
@@ -483,6 +513,34 @@ class OrientationFilter {
     if (mag_ok) MagneticUpdate(r_es * mag, gyro, dt);
     if (state_.mag_reference) state_.flags |= kOrientationMagReference;
     if (state_.mag_disturbed && mag_ok) state_.flags |= kOrientationMagDisturbed;
+  }
+
+  // Injects a heading correction (rad, about the earth's up): q_EI <- Yaw(angle) (x) q_EI. The
+  // magnetometer corrects nothing else, so this is Inject() for dx = [0, 0, angle, 0, 0, 0]
+  // without the general exponential map.
+  void InjectHeading(const T& angle) {
+    namespace oi = orientation_internal;
+    Quat& q = state_.q_earth_inertial;
+    T c, s;
+    const T a2 = angle * angle;
+    if (a2 < T(1e-2)) {  // series of cos and sin of angle / 2, exact to 1e-11 here
+      c = T(1) - a2 / T(8) + a2 * a2 / T(384);
+      s = angle * (T(0.5) - a2 / T(48) + a2 * a2 / T(3840));
+    } else {
+      using std::cos;
+      using std::sin;
+      c = cos(T(0.5) * angle);
+      s = sin(T(0.5) * angle);
+    }
+    q = oi::Normalized(Quat(c * q[0] - s * q[3], c * q[1] - s * q[2], c * q[2] + s * q[1],
+                            c * q[3] + s * q[0]));
+  }
+
+  // Whether a duration summed from sample intervals has reached `duration`: with half a sample
+  // of margin, so the rounding of the sum never moves the decision by a sample (float and double
+  // then switch at the same sample; a float sum of 150 steps of 0.01 is 1.4999998).
+  static bool Reached(const T& elapsed, const T& duration, const T& dt) {
+    return elapsed + T(0.5) * dt >= duration;
   }
 
   // Injects the error estimate into the nominal state.
@@ -579,7 +637,7 @@ class OrientationFilter {
     if (st.mag_reference && abs(n - st.mag_ref_norm) < nth * st.mag_ref_norm &&
         abs(d - st.mag_ref_dip) < dth) {
       st.mag_undisturbed_time += dt;
-      if (st.mag_undisturbed_time >= params_.mag_min_undisturbed_time) {
+      if (Reached(st.mag_undisturbed_time, params_.mag_min_undisturbed_time, dt)) {
         st.mag_disturbed = false;
         st.mag_ref_norm += c.k_mag_ref * (n - st.mag_ref_norm);
         st.mag_ref_dip += c.k_mag_ref * (d - st.mag_ref_dip);
@@ -601,7 +659,7 @@ class OrientationFilter {
       st.mag_candidate_norm += c.k_mag_ref * (n - st.mag_candidate_norm);
       st.mag_candidate_dip += c.k_mag_ref * (d - st.mag_candidate_dip);
       const T needed = st.mag_reference ? params_.mag_new_time : params_.mag_new_first_time;
-      if (st.mag_disturbed && st.mag_candidate_time >= needed) {
+      if (st.mag_disturbed && Reached(st.mag_candidate_time, needed, dt)) {
         st.mag_ref_norm = st.mag_candidate_norm;
         st.mag_ref_dip = st.mag_candidate_dip;
         st.mag_reference = true;
@@ -625,10 +683,10 @@ class OrientationFilter {
     // Before a reference exists the field counts as disturbed, except in the first
     // mag_new_first_time seconds, when it sets the heading (the large initial covariance makes
     // those updates an average of the first readings).
-    const bool warmup = !st.mag_reference && st.time < params_.mag_new_first_time;
+    const bool warmup = !st.mag_reference && !Reached(st.time, params_.mag_new_first_time, dt);
     if (!warmup) {
       if (st.mag_disturbed) {
-        if (st.mag_reject_time <= params_.mag_max_rejection_time) {
+        if (!Reached(st.mag_reject_time, params_.mag_max_rejection_time + dt, dt)) {
           st.mag_reject_time += dt;
           st.flags |= kOrientationMagRejected;
           return;
@@ -645,11 +703,9 @@ class OrientationFilter {
     const Eigen::Matrix<T, 6, 1> pht = p.template block<6, 3>(0, 0) * h.transpose();
     const T s = h.dot(pht.template head<3>().transpose()) + r;
     const Eigen::Matrix<T, 6, 1> k = pht / s;
-    Eigen::Matrix<T, 6, 1> dx = Eigen::Matrix<T, 6, 1>::Zero();
-    dx[2] = k[2] * y;
     static const bool kCorrected[6] = {false, false, true, false, false, false};
     ApplySchmidt<1>(&p, k, pht, kCorrected);
-    Inject(dx);
+    InjectHeading(k[2] * y);
     st.flags |= kOrientationMagUsed;
   }
 
