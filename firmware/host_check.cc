@@ -115,7 +115,9 @@ int Check(const char* path) {
         std::fprintf(stderr, "unexpected sample index %u\n", idx);
         return 1;
       }
-      const Eigen::Vector4d a = qf.cast<double>(), b = host[idx / kEvery].cast<double>();
+      // Normalised in double first: a float quaternion's norm is off by ~1e-7, which alone would
+      // read as 2 acos(1 - 6e-8) = 0.04 deg.
+      const Eigen::Vector4d a = qf.cast<double>().normalized(), b = host[idx / kEvery].cast<double>().normalized();
       const double d = std::abs(a.dot(b));
       const double angle = 2.0 * std::acos(std::min(1.0, d)) * 180.0 / M_PI;
       worst = std::max(worst, angle);
