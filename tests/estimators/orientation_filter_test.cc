@@ -260,13 +260,18 @@ TEST(OrientationFilter, OddInputBecomesAFlag) {
   EXPECT_NEAR(f.quaternion().norm(), 1.0, 1e-9);
 }
 
-// NEES of the attitude error against the filter's covariance over a Monte Carlo run: with the
-// model matched to the generator, the mean NEES at each checkpoint lies in the two-sided 95%
-// chi-square band for 3 * runs degrees of freedom (divided by runs).
+// NEES of the attitude error (3, earth frame) and of the gyroscope bias error (3) against the
+// filter's covariance over 24 Monte Carlo runs with the model matched to the generator. Per
+// checkpoint the sum over runs of a consistent filter's NEES is chi-square with 3 * 24 degrees of
+// freedom; with 5 checkpoints and 2 blocks (10 tests) each test uses the two-sided 99.9% band, so
+// a consistent filter fails with probability below 1% (Bonferroni), while a covariance off by a
+// factor of two (mean NEES 1.5 or 6 instead of 3) falls outside the band [1.6, 4.9] every time.
+// The 200-run figures with narrower bands: bench_filter_consistency (docs/filters.md).
 TEST(OrientationFilter, NeesConsistentOnSimulatedMotion) {
   constexpr int kRuns = 24;
-  constexpr int kCheckpoints = 10;  // every 2 s from t = 10 s
-  std::vector<double> nees(kCheckpoints, 0.0), nees6(kCheckpoints, 0.0);
+  constexpr int kCheckpoints = 5;  // t = 10, 15, 20, 25, 30 s
+  constexpr int kTests = 2 * kCheckpoints;
+  std::vector<double> nees_att(kCheckpoints, 0.0), nees_bias(kCheckpoints, 0.0);
   for (int run = 0; run < kRuns; ++run) {
     MotionConfig c;
     c.seed = 100 + run;
@@ -276,31 +281,43 @@ TEST(OrientationFilter, NeesConsistentOnSimulatedMotion) {
     OrientationFilterParams<double> p = MatchedParams(c);
     p.gyro_bias_sigma_init = 0.5 * kDeg;
     OrientationFilter<double> f(p, gen.dt());
-    for (int i = 0; i < 3000; ++i) {
+    for (int i = 1; i <= 3000; ++i) {
       const Sample s = gen.Next();
       f.UpdateMarg(s.gyro, s.accel, s.mag, gen.dt());
-      const int k = static_cast<int>(std::lround(s.t * 100.0));
-      if (k >= 1000 && (k - 1000) % 200 == 0 && (k - 1000) / 200 < kCheckpoints) {
-        const int j = (k - 1000) / 200;
-        const Eigen::Vector3d e = trimlab_test::ErrorEarth(s.q_true, f.quaternion());
-        nees[j] += e.dot(f.covariance().topLeftCorner<3, 3>().ldlt().solve(e));
-        Eigen::Matrix<double, 6, 1> e6;
-        e6 << e, s.bias_true - f.gyro_bias();
-        nees6[j] += e6.dot(f.covariance().ldlt().solve(e6));
-      }
+      if (i % 500 != 0 || i < 1000) continue;
+      const int j = i / 500 - 2;
+      const Eigen::Vector3d e = trimlab_test::ErrorEarth(s.q_true, f.quaternion());
+      nees_att[j] += e.dot(f.covariance().topLeftCorner<3, 3>().ldlt().solve(e));
+      const Eigen::Vector3d eb = s.bias_true - f.gyro_bias();
+      nees_bias[j] += eb.dot(f.covariance().bottomRightCorner<3, 3>().ldlt().solve(eb));
     }
   }
-  // chi2(72) 2.5% / 97.5% quantiles: 51.0 and 96.9; chi2(144): 112.1 and 179.7.
-  int in_band = 0, in_band6 = 0;
+  const double alpha = 0.01 / kTests;  // two-sided, per test
+  const double dof = 3.0 * kRuns;
+  const double lo = trimlab_test::ChiSquareQuantile(0.5 * alpha, dof);
+  const double hi = trimlab_test::ChiSquareQuantile(1.0 - 0.5 * alpha, dof);
   for (int j = 0; j < kCheckpoints; ++j) {
-    if (nees[j] > 51.0 && nees[j] < 96.9) ++in_band;
-    if (nees6[j] > 112.1 && nees6[j] < 179.7) ++in_band6;
-    std::printf("checkpoint %d: NEES(3) mean %.2f   NEES(6) mean %.2f\n", j, nees[j] / kRuns,
-                nees6[j] / kRuns);
+    std::printf("t = %d s: mean NEES attitude %.2f, bias %.2f (band %.2f .. %.2f)\n", 10 + 5 * j,
+                nees_att[j] / kRuns, nees_bias[j] / kRuns, lo / kRuns, hi / kRuns);
+    EXPECT_GT(nees_att[j], lo) << "checkpoint " << j;
+    EXPECT_LT(nees_att[j], hi) << "checkpoint " << j;
+    EXPECT_GT(nees_bias[j], lo) << "checkpoint " << j;
+    EXPECT_LT(nees_bias[j], hi) << "checkpoint " << j;
   }
-  // At 95% per checkpoint, at most one or two of ten may fall outside by chance.
-  EXPECT_GE(in_band, 8);
-  EXPECT_GE(in_band6, 8);
+}
+
+// The chi-square quantiles the consistency checks use (Wilson-Hilferty) against exact values
+// (inverse of the regularised incomplete gamma function): within 0.3 % down to the 0.05 % tails.
+TEST(OrientationFilter, ChiSquareQuantilesMatchExactValues) {
+  EXPECT_NEAR(trimlab_test::NormalQuantile(0.975), 1.959964, 1e-6);
+  const struct {
+    double p, dof, exact;
+  } cases[] = {{0.025, 72, 50.4279},   {0.975, 72, 97.3531},   {0.0005, 72, 38.9177},
+               {0.9995, 72, 118.1289}, {0.025, 600, 534.0186}, {0.975, 600, 669.7692}};
+  for (const auto& c : cases) {
+    EXPECT_NEAR(trimlab_test::ChiSquareQuantile(c.p, c.dof), c.exact, 3e-3 * c.exact)
+        << "p " << c.p << " dof " << c.dof;
+  }
 }
 
 }  // namespace

@@ -86,6 +86,29 @@ inline double InclinationErrorDeg(const Eigen::Vector4d& q_est, const Eigen::Vec
   return 2.0 * std::acos(std::min(1.0, std::sqrt(e[0] * e[0] + e[3] * e[3]))) * 180.0 / M_PI;
 }
 
+// Quantile of the standard normal distribution: Newton's method on Phi(z) = p (erfc is exact to
+// double precision, so the result is too); p in (0, 1).
+inline double NormalQuantile(double p) {
+  double z = 0.0;
+  for (int i = 0; i < 60; ++i) {
+    const double cdf = 0.5 * std::erfc(-z / std::sqrt(2.0));
+    const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2.0 * M_PI);
+    const double step = (cdf - p) / pdf;
+    z -= step;
+    if (std::abs(step) < 1e-12) break;
+  }
+  return z;
+}
+
+// Quantile of the chi-square distribution with `dof` degrees of freedom (Wilson-Hilferty:
+// (X / k)^(1/3) is close to normal with mean 1 - 2 / (9k) and variance 2 / (9k); for k >= 70 the
+// relative error is below 0.05 % at the 2.5 % tails and 0.2 % at the 0.05 % tails).
+inline double ChiSquareQuantile(double p, double dof) {
+  const double v = 2.0 / (9.0 * dof);
+  const double c = 1.0 - v + NormalQuantile(p) * std::sqrt(v);
+  return dof * c * c * c;
+}
+
 class MotionGenerator {
  public:
   explicit MotionGenerator(const MotionConfig& c) : c_(c), rng_(c.seed), q_(1, 0, 0, 0) {
