@@ -1,13 +1,15 @@
-// The device path of a trim, in float: reading the blob (magic, length, CRC-32, sections) and
-// applying a SensorTrim<float> to one sample, with the blob's size per section.
+// The device path of a trim, in float: reading the blob (magic, length, CRC-32, sections, the
+// orientation-filter parameters decoded into OrientationFilterParams<float>) and applying a
+// SensorTrim<float> to one sample, with the blob's size per section.
 //
 //   bin/bench_blob_reader                      Google Benchmark timings, then the size table
 //   bin/bench_blob_reader --driver=apply0 N    N applications (order 0) for callgrind, e.g.
 //     valgrind --tool=callgrind --toggle-collect='*Measured*'
 //              bin/bench_blob_reader --driver=apply0 100000
 //   then instructions / N is the cost of one application
-//   (drivers: apply0, apply2, bundle, read, crc; each calls one noinline Measured* function N
-//   times, chosen before the loop so that nothing else is counted)
+//   (drivers: apply0, apply2, bundle, read, crc, readf (the blob with the filter section),
+//   filter (decoding the filter section body alone); each calls one noinline Measured* function
+//   N times, chosen before the loop so that nothing else is counted)
 //
 // Figures are in the closing note of the trim issue and docs/trim-format.md ("Footprint").
 #include <benchmark/benchmark.h>
@@ -46,7 +48,16 @@ TrimBundle<float> MakeBundle() {
   return b;
 }
 
-std::vector<uint8_t> MakeBlob(const TrimBundle<float>& b, bool identity) {
+// Tuned filter parameters (every value off its default, as a real tuning gives).
+trimlab::OrientationFilterParams<float> MakeFilter() {
+  trimlab::OrientationFilterParams<float> p;
+  for (uint16_t i = 0; i < trimlab::kTrimBlobFilterParamCount; ++i) {
+    p.*(trimlab::kTrimBlobFilterParamMembers<float>[i]) *= 1.25f;
+  }
+  return p;
+}
+
+std::vector<uint8_t> MakeBlob(const TrimBundle<float>& b, bool identity, bool filter = false) {
   static const char kId[] = "imu-board-07";
   static const char kSerial[] = "SN0042";
   trimlab::TrimBlobIdentity id;
@@ -61,6 +72,7 @@ std::vector<uint8_t> MakeBlob(const TrimBundle<float>& b, bool identity) {
   w.AddSensor(trimlab::kTrimBlobAccelerometer, b.accelerometer);
   w.AddSensor(trimlab::kTrimBlobGyroscope, b.gyroscope);
   w.AddSensor(trimlab::kTrimBlobMagnetometer, b.magnetometer);
+  if (filter) w.AddFilterParams(MakeFilter());
   out.resize(w.Finish());
   return out;
 }
@@ -86,6 +98,13 @@ __attribute__((noinline)) bool MeasuredRead(const std::vector<uint8_t>& blob, Tr
 
 __attribute__((noinline)) uint32_t MeasuredCrc(const std::vector<uint8_t>& blob) {
   return trimlab::Crc32(blob.data(), blob.size());
+}
+
+__attribute__((noinline)) bool MeasuredFilterDecode(const TrimBlobContents& c,
+                                                    trimlab::OrientationFilterParams<float>* p) {
+  uint16_t count = 0;
+  return trimlab::blob_detail::ParseFilterParams(c.filter_parameters.data, c.filter_parameters.size,
+                                                 p, &count) == trimlab::TrimBlobError::kOk;
 }
 
 // ---- Google Benchmark ------------------------------------------------------------------------
@@ -124,6 +143,18 @@ void BM_ReadBlob(benchmark::State& state) {
 }
 BENCHMARK(BM_ReadBlob);
 
+void BM_ReadBlobWithFilter(benchmark::State& state) {
+  const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true, true);
+  TrimBlobContents c;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(MeasuredRead(blob, &c));
+    benchmark::ClobberMemory();
+  }
+  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(blob.size()));
+  state.counters["blob_bytes"] = static_cast<double>(blob.size());
+}
+BENCHMARK(BM_ReadBlobWithFilter);
+
 void BM_Crc32(benchmark::State& state) {
   const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true);
   for (auto _ : state) benchmark::DoNotOptimize(MeasuredCrc(blob));
@@ -143,18 +174,30 @@ void PrintSizes() {
   }
   std::printf("  device identity (12-char id, 6-char serial)        %zu\n",
               full.size() - MakeBlob(b, false).size());
+  std::printf("  orientation-filter parameters (%u floats)          %zu\n",
+              static_cast<unsigned>(trimlab::kTrimBlobFilterParamCount),
+              MakeBlob(b, true, true).size() - full.size());
   std::printf("  example: identity + accel (order 2) + gyro (1) + mag (0) = %zu bytes\n",
               full.size());
+  std::printf("  example: the same + filter parameters = %zu bytes\n",
+              MakeBlob(b, true, true).size());
   std::printf("RAM per runtime trim: sizeof(SensorTrim<float>) = %zu, sizeof(TrimBundle<float>) = "
               "%zu\n",
               sizeof(SensorTrim<float>), sizeof(TrimBundle<float>));
+  std::printf("RAM of the decoded blob: sizeof(OrientationFilterParams<float>) = %zu, "
+              "sizeof(TrimBlobContents) = %zu\n",
+              sizeof(trimlab::OrientationFilterParams<float>), sizeof(TrimBlobContents));
 }
 
 int RunDriver(const std::string& which, long n) {
   static const TrimBundle<float> b = MakeBundle();
   static const std::vector<uint8_t> blob = MakeBlob(b, true);
+  static const std::vector<uint8_t> blob_f = MakeBlob(b, true, true);
   static float nine[9] = {1, 2, 3, 0.1f, 0.2f, 0.3f, 20, -10, 35};
   static TrimBlobContents c;
+  static TrimBlobContents cf;
+  static trimlab::OrientationFilterParams<float> params;
+  if (!MeasuredRead(blob_f, &cf)) return 2;
   using Step = float (*)();
   Step step = nullptr;
   if (which == "apply0") {
@@ -167,15 +210,20 @@ int RunDriver(const std::string& which, long n) {
     step = [] { return MeasuredRead(blob, &c) ? 1.0f : 0.0f; };
   } else if (which == "crc") {
     step = [] { return static_cast<float>(MeasuredCrc(blob) & 1u); };
+  } else if (which == "readf") {
+    step = [] { return MeasuredRead(blob_f, &c) ? 1.0f : 0.0f; };
+  } else if (which == "filter") {
+    step = [] { return MeasuredFilterDecode(cf, &params) ? params.accel_noise : 0.0f; };
   } else {
-    std::fprintf(stderr, "unknown driver '%s' (apply0, apply2, bundle, read, crc)\n",
+    std::fprintf(stderr,
+                 "unknown driver '%s' (apply0, apply2, bundle, read, crc, readf, filter)\n",
                  which.c_str());
     return 2;
   }
   float acc = 0.0f;
   for (long i = 0; i < n; ++i) acc += step();
   std::printf("%s x %ld done (%g); blob %zu bytes\n", which.c_str(), n, static_cast<double>(acc),
-              blob.size());
+              which == "readf" || which == "filter" ? blob_f.size() : blob.size());
   return 0;
 }
 

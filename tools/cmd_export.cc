@@ -12,6 +12,8 @@
 
 DEFINE_string(format, "", "c-header | blob | json (canonical: sorted keys, exact numbers)");
 DEFINE_string(symbol, "trimlab_trim", "name of the static const struct the C header defines");
+// FILTER.json; the flag is defined once, with `trimlab fuse` (tools/cmd_fuse.cc).
+DECLARE_string(filter_params);
 
 namespace trimlab::tools {
 namespace {
@@ -31,10 +33,13 @@ int RunExport(const std::vector<std::string>& positional) {
   if (!s.ok()) return Report("export", s);
 
   nlohmann::json trim;
+  std::vector<std::string> notes;
   s = calib::LoadTrimFile(FLAGS_trim, &trim);
+  if (s.ok() && !FLAGS_filter_params.empty()) {
+    s = calib::SetTrimFilterParams(FLAGS_filter_params, FLAGS_trim, &trim, &notes);
+  }
   if (!s.ok()) return Report("export", s);
   std::string out;
-  std::vector<std::string> notes;
   if (FLAGS_format == "blob") {
     s = calib::TrimToBlob(trim, FLAGS_trim, &out, &notes);
   } else if (FLAGS_format == "c-header") {
@@ -45,7 +50,7 @@ int RunExport(const std::vector<std::string>& positional) {
   if (s.ok()) s = WriteFileAtomically(FLAGS_output, out);
   if (!s.ok()) return Report("export", s);
   for (const auto& n : notes) Info("note: " + n);
-  if (FLAGS_format == "blob" && FLAGS_verbose) Info(calib::DescribeBlob(out));
+  if (FLAGS_format == "blob" && FLAGS_verbose) Info(calib::DescribeBlob(out, /*values=*/true));
   Info("wrote " + FLAGS_output + " (" + FLAGS_format + ", " + std::to_string(out.size()) +
        " bytes)");
   return kExitOk;
@@ -55,14 +60,19 @@ int RunExport(const std::vector<std::string>& positional) {
 
 TRIMLAB_REGISTER_COMMAND(
     export, "export", "write a trim for firmware: C header, CRC-checked blob or canonical JSON",
-    "Usage: trimlab export --trim TRIM.json --format c-header|blob|json --output F\n"
+    "Usage: trimlab export --trim TRIM.json [--filter-params FILTER.json]\n"
+    "                      --format c-header|blob|json --output F\n"
     "Validates the trim file, then writes it as\n"
     "  c-header  a static const struct of floats (C99/C++), each printed with the fewest digits\n"
     "            that convert back to exactly the same float;\n"
     "  blob      the little-endian binary container with a CRC-32 that firmware reads with\n"
     "            estimators/trim_blob.h, or with its own reader (docs/trim-format.md);\n"
     "  json      the canonical JSON (sorted keys, exact numbers) whose CRC-32 is the trim id.\n"
+    "The trim's orientation_filter section (orientation-filter parameters, blob section\n"
+    "0x0100) travels with the sensor trims. --filter-params FILTER.json sets that section from\n"
+    "a FILTER.json (docs/filters.md) for this export; to keep it in the trim file itself, export\n"
+    "--format json with --output TRIM.json (written atomically).\n"
     "Values that do not fit a float are refused. Check a blob with 'trimlab verify'.",
-    "cmd_export.cc", (std::vector<std::string>{"trim", "output"}), &RunExport);
+    "cmd_export.cc", (std::vector<std::string>{"trim", "output", "filter_params"}), &RunExport);
 
 }  // namespace trimlab::tools

@@ -13,6 +13,8 @@
 #include "trimlab/datasets/atomic_file.h"
 
 DEFINE_string(blob, "", "trim blob to check (from 'trimlab export --format blob' or a device)");
+// FILTER.json; the flag is defined once, with `trimlab fuse` (tools/cmd_fuse.cc).
+DECLARE_string(filter_params);
 
 namespace trimlab::tools {
 namespace {
@@ -23,12 +25,15 @@ int RunVerify(const std::vector<std::string>& positional) {
                                                  "' (options start with --)"));
   }
   Status s = RequireFlag(FLAGS_blob, "blob");
+  if (s.ok() && !FLAGS_filter_params.empty() && FLAGS_trim.empty()) {
+    s = Status::InvalidInput("--filter-params needs --trim (the blob is checked against both)");
+  }
   std::string blob;
   if (s.ok()) s = ReadFileToString(FLAGS_blob, &blob);
   TrimBlobContents contents;
   if (s.ok()) s = calib::ReadBlob(blob, FLAGS_blob, &contents);
   if (!s.ok()) return Report("verify", s);
-  if (!FLAGS_quiet) std::printf("%s", calib::DescribeBlob(blob).c_str());
+  if (!FLAGS_quiet) std::printf("%s", calib::DescribeBlob(blob, FLAGS_verbose).c_str());
   if (FLAGS_trim.empty()) {
     Info(FLAGS_blob + ": valid");
     return kExitOk;
@@ -36,10 +41,15 @@ int RunVerify(const std::vector<std::string>& positional) {
   nlohmann::json trim;
   s = calib::LoadTrimFile(FLAGS_trim, &trim);
   std::vector<std::string> notes;
-  if (s.ok()) s = calib::VerifyBlobAgainstTrim(blob, FLAGS_blob, trim, FLAGS_trim, &notes);
+  const std::string against =
+      FLAGS_filter_params.empty() ? FLAGS_trim : FLAGS_trim + " with " + FLAGS_filter_params;
+  if (s.ok() && !FLAGS_filter_params.empty()) {
+    s = calib::SetTrimFilterParams(FLAGS_filter_params, FLAGS_trim, &trim, &notes);
+  }
+  if (s.ok()) s = calib::VerifyBlobAgainstTrim(blob, FLAGS_blob, trim, against, &notes);
   for (const auto& n : notes) Info("note: " + n);
   if (!s.ok()) return Report("verify", s);
-  Info(FLAGS_blob + ": valid, and holds the values of " + FLAGS_trim + " to float precision");
+  Info(FLAGS_blob + ": valid, and holds the values of " + against + " to float precision");
   return kExitOk;
 }
 
@@ -47,12 +57,13 @@ int RunVerify(const std::vector<std::string>& positional) {
 
 TRIMLAB_REGISTER_COMMAND(
     verify, "verify", "check a trim blob, and that it holds the values of a trim file",
-    "Usage: trimlab verify --blob F [--trim TRIM.json]\n"
+    "Usage: trimlab verify --blob F [--trim TRIM.json [--filter-params FILTER.json]]\n"
     "Reads the blob as a device does (magic, format version, payload length: truncated or\n"
-    "trailing bytes are corrupt, CRC-32, every section) and lists its sections. With --trim,\n"
-    "also checks that every trim value in the blob is the JSON value to float precision and\n"
-    "that the device identity matches.\n"
+    "trailing bytes are corrupt, CRC-32, every section) and lists its sections (--verbose: with\n"
+    "the filter parameters' values). With --trim, also checks that every trim value and filter\n"
+    "parameter in the blob is the JSON value to float precision and that the device identity\n"
+    "matches; --filter-params stands for the trim's orientation_filter section, as in export.\n"
     "Exit codes: 0 valid (and matching), 2 corrupt, mismatching or unreadable.",
-    "cmd_verify.cc", (std::vector<std::string>{"trim"}), &RunVerify);
+    "cmd_verify.cc", (std::vector<std::string>{"trim", "filter_params"}), &RunVerify);
 
 }  // namespace trimlab::tools

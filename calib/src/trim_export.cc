@@ -1,5 +1,6 @@
 #include "trimlab/calib/trim_export.h"
 
+#include <algorithm>
 #include <cfloat>
 #include <cmath>
 #include <cstdio>
@@ -62,6 +63,9 @@ Status SensorToFloat(const SensorTrim<double>& d, const std::string& where, Sens
 struct ExportData {
   TrimBundle<double> bundle;
   TrimBundle<float> floats;
+  bool has_filter = false;  // the orientation_filter section
+  OrientationFilterParams<double> filter;
+  OrientationFilterParams<float> filter_floats;
   std::string device_id, serial, created;
   int64_t created_unix_s = 0;
   uint32_t trim_id = 0;
@@ -79,6 +83,22 @@ Status Prepare(const json& trim, const std::string& name, ExportData* out,
     TRIMLAB_RETURN_IF_ERROR(SensorToFloat(d.bundle.*(kSensors[i].member),
                                           name + ": " + kSensors[i].key, floats[i]));
   }
+  TRIMLAB_RETURN_IF_ERROR(FilterParamsFromTrim(trim, name, &d.has_filter, &d.filter));
+  if (d.has_filter) {
+    for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+      const std::string where = name + ": " + kFilterSectionKey + ".params." +
+                                kTrimBlobFilterParamNames[i];
+      const double v = d.filter.*(kTrimBlobFilterParamMembers<double>[i]);
+      float& f = d.filter_floats.*(kTrimBlobFilterParamMembers<float>[i]);
+      TRIMLAB_RETURN_IF_ERROR(ToFloat(v, where, &f));
+      if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], f)) {
+        char buf[64];
+        std::snprintf(buf, sizeof(buf), "%.10g", v);
+        return Bad(where, std::string("value ") + buf + " becomes " + FormatFloatExact(f) +
+                              " in float, which the filter cannot use");
+      }
+    }
+  }
   d.device_id = trim["device_id"].get<std::string>();
   d.serial = trim.value("serial", "");
   d.created = trim["created"].get<std::string>();
@@ -86,7 +106,8 @@ Status Prepare(const json& trim, const std::string& name, ExportData* out,
   d.trim_id = TrimIdOf(canonical);
   if (notes != nullptr) {
     for (auto it = trim.begin(); it != trim.end(); ++it) {
-      if (!IsTrimMetadataKey(it.key()) && !IsSensorSectionKey(it.key())) {
+      if (!IsTrimMetadataKey(it.key()) && !IsSensorSectionKey(it.key()) &&
+          it.key() != kFilterSectionKey) {
         notes->push_back("section '" + it.key() + "' has no " + target +
                          " encoding yet and is not carried");
       }
@@ -121,6 +142,29 @@ std::string Hex32(uint32_t v) {
   char buf[16];
   std::snprintf(buf, sizeof(buf), "0x%08X", v);
   return buf;
+}
+
+std::string FilterInitializer(bool present, const OrientationFilterParams<float>& p) {
+  std::ostringstream o;
+  o << "    /* orientation_filter */ {\n        " << (present ? 1 : 0);
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    const float v = present ? p.*(kTrimBlobFilterParamMembers<float>[i]) : 0.0f;
+    o << (i % 4 == 0 ? ",\n        " : ", ") << FormatFloatExact(v) << "f";
+  }
+  o << "}";
+  return o.str();
+}
+
+std::string FilterStruct() {
+  std::ostringstream o;
+  o << "typedef struct {\n"
+    << "  int present;  /* 0: no orientation_filter section, use the firmware's own defaults */\n";
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    o << "  float " << kTrimBlobFilterParamNames[i] << ";  /* " << kTrimBlobFilterParamUnits[i]
+      << " */\n";
+  }
+  o << "} trimlab_filter_params;  /* the fields of OrientationFilterParams, same names */\n";
+  return o.str();
 }
 
 std::string SensorInitializer(const SensorTrim<float>& t, const char* key) {
@@ -197,6 +241,32 @@ void CompareSensor(const SensorTrim<float>& blob, const SensorTrim<double>& want
   }
 }
 
+void CompareFilter(const TrimBlobContents& blob, const ExportData& want,
+                   std::vector<std::string>* diffs) {
+  const std::string key = kFilterSectionKey;
+  if (blob.has_filter_params != want.has_filter) {
+    diffs->push_back(key + (want.has_filter ? " is missing from the blob"
+                                            : " is in the blob but not in the trim"));
+    return;
+  }
+  if (!want.has_filter) return;
+  if (blob.filter_param_count != kTrimBlobFilterParamCount) {
+    diffs->push_back(key + ": the blob holds " + std::to_string(blob.filter_param_count) +
+                     " parameters, the trim " + std::to_string(kTrimBlobFilterParamCount));
+  }
+  const uint16_t n = std::min<uint16_t>(blob.filter_param_count, kTrimBlobFilterParamCount);
+  for (uint16_t i = 0; i < n; ++i) {
+    const float b = blob.filter_params.*(kTrimBlobFilterParamMembers<float>[i]);
+    const double w = want.filter.*(kTrimBlobFilterParamMembers<double>[i]);
+    if (!SameToFloatPrecision(b, w)) {
+      char buf[160];
+      std::snprintf(buf, sizeof(buf), "%s.%s: blob %.9g, trim %.17g", kFilterSectionKey,
+                    kTrimBlobFilterParamNames[i], b, w);
+      diffs->push_back(buf);
+    }
+  }
+}
+
 }  // namespace
 
 std::string FormatFloatExact(float f) {
@@ -237,6 +307,13 @@ Status TrimToBlob(const json& trim, const std::string& name, std::string* blob,
   id.trim_id = d.trim_id;
   const SensorTrim<float>* sensors[] = {&d.floats.accelerometer, &d.floats.gyroscope,
                                         &d.floats.magnetometer};
+  for (const BlobExtraSection& e : extra) {
+    if (d.has_filter && e.id == kTrimBlobFilterParameters) {
+      return Bad(name, std::string("has an ") + kFilterSectionKey +
+                           " section, which is blob section 0x0100; an extra section cannot "
+                           "use that id too");
+    }
+  }
   std::string bytes;
   for (int pass = 0; pass < 2; ++pass) {
     TrimBlobWriter w(pass == 0 ? nullptr : reinterpret_cast<uint8_t*>(&bytes[0]), bytes.size());
@@ -244,6 +321,7 @@ Status TrimToBlob(const json& trim, const std::string& name, std::string* blob,
     for (int i = 0; i < 3; ++i) {
       if (sensors[i]->present) w.AddSensor(kSensors[i].id, *sensors[i]);
     }
+    if (d.has_filter) w.AddFilterParams(d.filter_floats);
     for (const BlobExtraSection& e : extra) {
       if (e.bytes.size() > 0xFFFFFFF0u) return Bad(name, "extra blob section is too large");
       w.AddSection(e.id, reinterpret_cast<const uint8_t*>(e.bytes.data()),
@@ -286,7 +364,9 @@ Status TrimToCHeader(const json& trim, const std::string& name, const std::strin
     << " * Each float is printed with the fewest digits that convert back to exactly the same\n"
     << " * float, so this header and the blob hold identical values (docs/trim-format.md). */\n"
     << "#ifndef " << guard << "\n#define " << guard << "\n\n"
-    << "#ifndef TRIMLAB_TRIM_TYPES_DEFINED\n#define TRIMLAB_TRIM_TYPES_DEFINED\n"
+    << "/* The types, revision 2 (revision 1 had no orientation_filter): headers of the same\n"
+    << " * revision can be included together; mixing revisions fails to compile. */\n"
+    << "#ifndef TRIMLAB_TRIM_TYPES_2_DEFINED\n#define TRIMLAB_TRIM_TYPES_2_DEFINED\n"
     << "typedef struct {\n"
     << "  int present;              /* 0: no trim for this sensor, use raw readings */\n"
     << "  float matrix[3][3];       /* row-major */\n"
@@ -295,6 +375,7 @@ Status TrimToCHeader(const json& trim, const std::string& name, const std::strin
     << "  float temp_ref_c;         /* degC */\n"
     << "  float temp_coeffs[3][2];  /* per axis: raw units per degC, per degC^2 */\n"
     << "} trimlab_sensor_trim;\n\n"
+    << FilterStruct() << "\n"
     << "typedef struct {\n"
     << "  const char* device_id;\n"
     << "  const char* serial;       /* \"\" when none */\n"
@@ -303,14 +384,16 @@ Status TrimToCHeader(const json& trim, const std::string& name, const std::strin
     << "  trimlab_sensor_trim accelerometer;\n"
     << "  trimlab_sensor_trim gyroscope;\n"
     << "  trimlab_sensor_trim magnetometer;\n"
+    << "  trimlab_filter_params orientation_filter;\n"
     << "} trimlab_trim;\n"
-    << "#endif /* TRIMLAB_TRIM_TYPES_DEFINED */\n\n"
+    << "#endif /* TRIMLAB_TRIM_TYPES_2_DEFINED */\n\n"
     << "static const trimlab_trim " << symbol << " = {\n"
     << "    \"" << d.device_id << "\", \"" << d.serial << "\", \"" << d.created << "\", "
     << Hex32(d.trim_id) << "UL,\n"
     << SensorInitializer(d.floats.accelerometer, "accelerometer") << ",\n"
     << SensorInitializer(d.floats.gyroscope, "gyroscope") << ",\n"
-    << SensorInitializer(d.floats.magnetometer, "magnetometer") << "};\n\n"
+    << SensorInitializer(d.floats.magnetometer, "magnetometer") << ",\n"
+    << FilterInitializer(d.has_filter, d.filter_floats) << "};\n\n"
     << "#endif /* " << guard << " */\n";
   *header = o.str();
   return Status::Ok();
@@ -337,6 +420,7 @@ Status VerifyBlobAgainstTrim(const std::string& blob, const std::string& blob_na
   CompareSensor(c.trims.accelerometer, d.bundle.accelerometer, "accelerometer", &diffs);
   CompareSensor(c.trims.gyroscope, d.bundle.gyroscope, "gyroscope", &diffs);
   CompareSensor(c.trims.magnetometer, d.bundle.magnetometer, "magnetometer", &diffs);
+  CompareFilter(c, d, &diffs);
   if (!c.has_identity) {
     diffs.push_back("the blob has no device identity section");
   } else {
@@ -364,7 +448,7 @@ Status VerifyBlobAgainstTrim(const std::string& blob, const std::string& blob_na
   return Status::Ok();
 }
 
-std::string DescribeBlob(const std::string& blob) {
+std::string DescribeBlob(const std::string& blob, bool values) {
   TrimBlobContents c;
   if (!ReadBlob(blob, "blob", &c).ok()) return "corrupt blob\n";
   std::ostringstream o;
@@ -393,6 +477,21 @@ std::string DescribeBlob(const std::string& blob) {
                                    : id == kTrimBlobGyroscope   ? c.trims.gyroscope
                                                                 : c.trims.magnetometer;
       o << "    temperature order " << t.temp_order << "\n";
+    } else if (id == kTrimBlobFilterParameters) {
+      o << "    " << c.filter_param_count << " parameters";
+      if (c.filter_param_count > kTrimBlobFilterParamCount) {
+        o << " (" << c.filter_param_count - kTrimBlobFilterParamCount
+          << " beyond the ones this trimlab knows, skipped)";
+      }
+      o << "\n";
+      const uint16_t n = std::min<uint16_t>(c.filter_param_count, kTrimBlobFilterParamCount);
+      for (uint16_t i = 0; values && i < n; ++i) {
+        std::snprintf(line, sizeof(line), "      %-26s %-14s %s\n", kTrimBlobFilterParamNames[i],
+                      FormatFloatExact(c.filter_params.*(kTrimBlobFilterParamMembers<float>[i]))
+                          .c_str(),
+                      kTrimBlobFilterParamUnits[i]);
+        o << line;
+      }
     }
     pos += kTrimBlobSectionHeaderSize + blob_detail::Pad4(body);
   }

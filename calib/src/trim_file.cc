@@ -15,6 +15,7 @@
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
+#include "trimlab/calib/filter_params.h"
 #include "trimlab/datasets/atomic_file.h"
 
 #ifndef TRIMLAB_VERSION
@@ -154,6 +155,23 @@ Status CheckProvenance(const json& section, const std::string& where) {
   TRIMLAB_RETURN_IF_ERROR(CheckTimestamp(p["created"], pw + ".created"));
   if (!p.contains("options")) return Bad(pw, "missing field 'options'");
   if (!p["options"].is_object()) return Bad(pw + ".options", "must be an object");
+  return Status::Ok();
+}
+
+constexpr const char* kFilterPipeline = "filter-params";
+
+// The orientation_filter section: the FILTER.json rules (format, version, known names, units,
+// value ranges) and its provenance.
+Status CheckFilterSection(const json& section, const std::string& where) {
+  OrientationFilterParams<double> params;
+  TRIMLAB_RETURN_IF_ERROR(FilterParamsFromJson(section, where, &params));
+  if (!section.contains("provenance")) return Bad(where, "missing field 'provenance'");
+  const json& p = section["provenance"];
+  const std::string pw = where + ".provenance";
+  if (!p.is_object()) return Bad(pw, "must be an object");
+  for (const char* key : {"pipeline", "source", "tool_version"}) {
+    TRIMLAB_RETURN_IF_ERROR(CheckNonEmptyString(p, key, pw));
+  }
   return Status::Ok();
 }
 
@@ -363,6 +381,10 @@ Status ValidateTrim(const json& trim, const std::string& name) {
     if (IsTrimMetadataKey(it.key())) continue;
     const std::string where = name + ": " + it.key();
     if (!it.value().is_object()) return Bad(where, "a section must be an object");
+    if (it.key() == kFilterSectionKey) {
+      TRIMLAB_RETURN_IF_ERROR(CheckFilterSection(it.value(), where));
+      continue;
+    }
     if (!IsSensorSectionKey(it.key())) continue;  // sections of later issues check themselves
     SensorTrim<double> t;
     TRIMLAB_RETURN_IF_ERROR(SensorTrimFromJson(it.value(), where, &t));
@@ -595,6 +617,49 @@ Status WriteTrimSection(const std::string& path, const std::string& key, const j
     info.provenance.model = section["model"].get<std::string>();
   }
   return WriteTrimSection(path, key, section, info);
+}
+
+json FilterSectionFromParams(const OrientationFilterParams<double>& params,
+                             const std::string& source) {
+  json s = FilterParamsToJson(params);
+  s["provenance"] = {{"pipeline", kFilterPipeline},
+                     {"source", source.empty() ? kUnrecorded : source},
+                     {"tool_version", TrimToolVersion()}};
+  return s;
+}
+
+Status FilterParamsFromTrim(const json& trim, const std::string& name, bool* present,
+                            OrientationFilterParams<double>* params) {
+  *params = OrientationFilterParams<double>();
+  *present = trim.is_object() && trim.contains(kFilterSectionKey);
+  if (!*present) return Status::Ok();
+  return FilterParamsFromJson(trim[kFilterSectionKey], name + ": " + kFilterSectionKey, params);
+}
+
+Status SetTrimFilterParams(const std::string& filter_path, const std::string& trim_name,
+                           json* trim, std::vector<std::string>* notes) {
+  OrientationFilterParams<double> params;
+  TRIMLAB_RETURN_IF_ERROR(LoadFilterParams(filter_path, &params));
+  bool had = false;
+  OrientationFilterParams<double> old;
+  TRIMLAB_RETURN_IF_ERROR(FilterParamsFromTrim(*trim, trim_name, &had, &old));
+  if (had && notes != nullptr) {
+    std::string changed;
+    int n = 0;
+    for (const auto& e : FilterParamTable()) {
+      if (old.*(e.member) != params.*(e.member)) {
+        if (n < 3) changed += std::string(n ? ", " : "") + e.name;
+        ++n;
+      }
+    }
+    if (n > 0) {
+      notes->push_back(filter_path + " replaces the " + kFilterSectionKey + " section of " +
+                       trim_name + " (" + std::to_string(n) + " value" + (n > 1 ? "s" : "") +
+                       " differ: " + changed + (n > 3 ? ", ..." : "") + ")");
+    }
+  }
+  (*trim)[kFilterSectionKey] = FilterSectionFromParams(params, filter_path);
+  return ValidateTrim(*trim, trim_name + " with " + filter_path);
 }
 
 Status TrimBundleFromJson(const json& trim, const std::string& name, TrimBundle<double>* bundle) {

@@ -107,15 +107,16 @@ TEST(TrimExport, BlobCarriesExtraSectionsAndNotesWhatItCannot) {
   t["classifier"] = {{"kind", "tree"}};
   std::string blob;
   std::vector<std::string> notes;
-  ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, &notes, {{kTrimBlobFilterParameters, "abcde"}}).ok());
+  ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, &notes, {{kTrimBlobClassifierModel, "abcde"}}).ok());
   ASSERT_EQ(notes.size(), 1u);
   EXPECT_NE(notes[0].find("'classifier'"), std::string::npos);
   TrimBlobContents c;
   ASSERT_TRUE(ReadBlob(blob, "blob", &c).ok());
-  ASSERT_TRUE(c.filter_parameters.present);
-  EXPECT_EQ(std::string(reinterpret_cast<const char*>(c.filter_parameters.data),
-                        c.filter_parameters.size),
+  ASSERT_TRUE(c.classifier_model.present);
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(c.classifier_model.data),
+                        c.classifier_model.size),
             "abcde");
+  EXPECT_FALSE(c.has_filter_params);
   EXPECT_FALSE(TrimToBlob(t, "T.json", &blob, &notes, {{kTrimBlobMagnetometer, "x"}}).ok());
 }
 
@@ -199,15 +200,22 @@ std::vector<float> FloatLiterals(const std::string& header) {
   return out;
 }
 
-std::vector<float> BundleFloats(const TrimBundle<float>& b) {
+// The floats of the C initializer in order: the three sensor trims, then the orientation-filter
+// parameters by id (zeros when the blob has none).
+std::vector<float> BundleFloats(const TrimBlobContents& c) {
   std::vector<float> out;
+  const TrimBundle<float>& b = c.trims;
   for (const SensorTrim<float>* t : {&b.accelerometer, &b.gyroscope, &b.magnetometer}) {
     for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) out.push_back(t->matrix(r, c));
+      for (int k = 0; k < 3; ++k) out.push_back(t->matrix(r, k));
     for (int r = 0; r < 3; ++r) out.push_back(t->offset(r));
     out.push_back(t->temp_ref);
     for (int r = 0; r < 3; ++r)
       for (int k = 0; k < 2; ++k) out.push_back(t->temp_coeffs(r, k));
+  }
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    out.push_back(c.has_filter_params ? c.filter_params.*(kTrimBlobFilterParamMembers<float>[i])
+                                      : 0.0f);
   }
   return out;
 }
@@ -219,7 +227,7 @@ TEST(TrimExport, CHeaderPrintsTheBlobFloatsExactly) {
   ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, nullptr).ok());
   TrimBlobContents c;
   ASSERT_TRUE(ReadBlob(blob, "blob", &c).ok());
-  const std::vector<float> want = BundleFloats(c.trims);
+  const std::vector<float> want = BundleFloats(c);
   const std::vector<float> got = FloatLiterals(header);
   ASSERT_EQ(got.size(), want.size()) << header;
   for (size_t i = 0; i < want.size(); ++i) {

@@ -94,6 +94,12 @@ float FirmwareCompileCheck(const float* in, float* out) {
   TrimBlobContents blob;
   if (ReadTrimBlob(reinterpret_cast<const uint8_t*>(in + 13), 64, &blob) == TrimBlobError::kOk) {
     out[2] = blob.trims.magnetometer.Apply(m).x();
+    // The filter-parameter section decodes into the filter's own Params<float>.
+    const OrientationFilterParams<float>& fp = blob.filter_params;
+    out[3] = fp.accel_noise + static_cast<float>(blob.filter_param_count);
+    uint8_t rebuilt[160];
+    TrimBlobWriter writer(rebuilt, sizeof(rebuilt));
+    if (writer.AddFilterParams(fp) && writer.Finish() > 0) out[4] = rebuilt[12];
   }
   return acc;
 }

@@ -33,12 +33,34 @@ SensorTrim<float> RandomTrim(std::mt19937* rng, int order) {
 
 struct Sample {
   SensorTrim<float> accel, gyro, mag;
+  OrientationFilterParams<float> filter;
   Bytes blob;
 };
 
 const char kDevice[] = "imu-board-07";
 const char kSerial[] = "SN0042";
-const uint8_t kFilterBody[6] = {1, 2, 3, 4, 5, 6};
+
+// Filter parameters that differ from the defaults in every value (the reader must not leave one
+// at its default), with awkward floats.
+OrientationFilterParams<float> TunedFilter() {
+  OrientationFilterParams<float> p;
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    float& v = p.*(kTrimBlobFilterParamMembers<float>[i]);
+    v = v * 1.1f + 0.001f * static_cast<float>(i + 1) + 1e-9f;
+  }
+  p.declination = -0.2617994f;
+  return p;
+}
+
+void ExpectSameFilter(const OrientationFilterParams<float>& want,
+                      const OrientationFilterParams<float>& got) {
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    const float w = want.*(kTrimBlobFilterParamMembers<float>[i]);
+    const float g = got.*(kTrimBlobFilterParamMembers<float>[i]);
+    EXPECT_EQ(blob_detail::FloatToBits(w), blob_detail::FloatToBits(g))
+        << kTrimBlobFilterParamNames[i] << ": " << w << " vs " << g;
+  }
+}
 
 // A blob with every kind of section: three sensors (temperature orders 2, 1, 0), identity,
 // filter parameters, a classifier model and an application-defined section.
@@ -48,6 +70,7 @@ Sample MakeSample() {
   s.accel = RandomTrim(&rng, 2);
   s.gyro = RandomTrim(&rng, 1);
   s.mag = RandomTrim(&rng, 0);
+  s.filter = TunedFilter();
   TrimBlobIdentity id;
   id.device_id = kDevice;
   id.device_id_size = sizeof(kDevice) - 1;
@@ -62,7 +85,7 @@ Sample MakeSample() {
     EXPECT_TRUE(w->AddSensor(kTrimBlobAccelerometer, s.accel));
     EXPECT_TRUE(w->AddSensor(kTrimBlobGyroscope, s.gyro));
     EXPECT_TRUE(w->AddSensor(kTrimBlobMagnetometer, s.mag));
-    EXPECT_TRUE(w->AddSection(kTrimBlobFilterParameters, kFilterBody, sizeof(kFilterBody)));
+    EXPECT_TRUE(w->AddFilterParams(s.filter));
     EXPECT_TRUE(w->AddSection(kTrimBlobClassifierModel, model, sizeof(model)));
     EXPECT_TRUE(w->AddSection(0x8001, app, sizeof(app)));
   };
@@ -122,9 +145,11 @@ TEST(TrimBlob, RoundTripIsBitIdenticalWithoutHeap) {
   EXPECT_EQ(std::string(c.identity.serial, c.identity.serial_size), kSerial);
   EXPECT_EQ(c.identity.created_unix_s, 1714566896);
   EXPECT_EQ(c.identity.trim_id, 0xA1B2C3D4u);
+  ASSERT_TRUE(c.has_filter_params);
+  EXPECT_EQ(c.filter_param_count, kTrimBlobFilterParamCount);
+  ExpectSameFilter(s.filter, c.filter_params);
   ASSERT_TRUE(c.filter_parameters.present);
-  EXPECT_EQ(Bytes(c.filter_parameters.data, c.filter_parameters.data + c.filter_parameters.size),
-            Bytes(kFilterBody, kFilterBody + sizeof(kFilterBody)));
+  EXPECT_EQ(c.filter_parameters.size, 4u + 4u * kTrimBlobFilterParamCount);
   ASSERT_TRUE(c.classifier_model.present);
   EXPECT_EQ(c.classifier_model.size, 3u);
   EXPECT_EQ(c.section_count, 7);
@@ -143,8 +168,9 @@ TEST(TrimBlob, RoundTripIsBitIdenticalWithoutHeap) {
 
 TEST(TrimBlob, SizesFollowTheLayout) {
   const Sample s = MakeSample();
-  // 16 container + (8+80) + (8+68) + (8+52) + identity (8+16+12+6+2 pad) + (8+6+2 pad) + (8+3+1) + (8+1+3)
-  EXPECT_EQ(s.blob.size(), 16u + 88 + 76 + 60 + 44 + 16 + 12 + 12);
+  // 16 container + (8+80) + (8+68) + (8+52) + identity (8+16+12+6+2 pad) + filter (8+4+25*4)
+  // + (8+3+1) + (8+1+3)
+  EXPECT_EQ(s.blob.size(), 16u + 88 + 76 + 60 + 44 + 112 + 12 + 12);
   EXPECT_EQ(s.blob.size() % 4, 0u);
   EXPECT_EQ(blob_detail::LoadU32(s.blob.data() + 8), s.blob.size() - 16);
 }
@@ -358,6 +384,122 @@ TEST_F(TrimBlobStructure, BadIdentityIsRejected) {
   b[20 + 16] = 0x07;
   FixCrc(&b);
   EXPECT_EQ(Read(b), TrimBlobError::kBadValue);
+}
+
+// A blob holding only a filter-parameter section with `n` floats (body at offset 20): the
+// given values for the ids below kTrimBlobFilterParamCount, 1.5 beyond.
+Bytes FilterOnly(const OrientationFilterParams<float>& p, uint16_t n) {
+  constexpr uint16_t kMax = 40;
+  uint8_t body[4 + 4 * kMax] = {};
+  EXPECT_LE(n, kMax);
+  if (n > kMax) n = kMax;
+  blob_detail::StoreU16(body, n);
+  for (uint16_t i = 0; i < n; ++i) {
+    const float v = i < kTrimBlobFilterParamCount ? p.*(kTrimBlobFilterParamMembers<float>[i]) : 1.5f;
+    blob_detail::StoreU32(body + 4 + 4 * i, blob_detail::FloatToBits(v));
+  }
+  const uint32_t size = 4u + 4u * n;
+  Bytes b(kTrimBlobMinSize + kTrimBlobSectionHeaderSize + size);
+  TrimBlobWriter w(b.data(), b.size());
+  EXPECT_TRUE(w.AddSection(kTrimBlobFilterParameters, body, size));
+  EXPECT_EQ(w.Finish(), b.size());
+  return b;
+}
+
+TEST(TrimBlobFilter, OlderAndNewerBlobsDecode) {
+  const OrientationFilterParams<float> tuned = TunedFilter();
+  const OrientationFilterParams<float> defaults;
+  // An older blob with the first 10 parameters: those are read, the rest keep their defaults.
+  TrimBlobContents c;
+  Bytes b = FilterOnly(tuned, 10);
+  ASSERT_EQ(ReadTrimBlob(b.data(), b.size(), &c), TrimBlobError::kOk);
+  EXPECT_EQ(c.filter_param_count, 10);
+  OrientationFilterParams<float> want = defaults;
+  for (int i = 0; i < 10; ++i) {
+    want.*(kTrimBlobFilterParamMembers<float>[i]) = tuned.*(kTrimBlobFilterParamMembers<float>[i]);
+  }
+  ExpectSameFilter(want, c.filter_params);
+  // A newer blob with 3 parameters this reader does not know: they are skipped.
+  b = FilterOnly(tuned, kTrimBlobFilterParamCount + 3);
+  ASSERT_EQ(ReadTrimBlob(b.data(), b.size(), &c), TrimBlobError::kOk);
+  EXPECT_EQ(c.filter_param_count, kTrimBlobFilterParamCount + 3);
+  ExpectSameFilter(tuned, c.filter_params);
+  // No section: has_filter_params is false and the params are the defaults.
+  Bytes empty(kTrimBlobMinSize);
+  TrimBlobWriter w(empty.data(), empty.size());
+  ASSERT_EQ(w.Finish(), kTrimBlobMinSize);
+  ASSERT_EQ(ReadTrimBlob(empty.data(), empty.size(), &c), TrimBlobError::kOk);
+  EXPECT_FALSE(c.has_filter_params);
+  ExpectSameFilter(defaults, c.filter_params);
+}
+
+TEST(TrimBlobFilter, MalformedSectionsAreRejectedBehindAValidCrc) {
+  const OrientationFilterParams<float> tuned = TunedFilter();
+  Bytes b = FilterOnly(tuned, kTrimBlobFilterParamCount);
+  ASSERT_EQ(Read(b), TrimBlobError::kOk);
+  // Count disagreeing with the body length, count 0, non-zero flags.
+  Bytes bad = b;
+  blob_detail::StoreU16(bad.data() + 20, kTrimBlobFilterParamCount - 1);
+  FixCrc(&bad);
+  EXPECT_EQ(Read(bad), TrimBlobError::kBadSectionSize);
+  bad = b;
+  blob_detail::StoreU16(bad.data() + 20, 0);
+  FixCrc(&bad);
+  EXPECT_EQ(Read(bad), TrimBlobError::kBadSectionSize);
+  bad = b;
+  bad[22] = 1;
+  FixCrc(&bad);
+  EXPECT_EQ(Read(bad), TrimBlobError::kBadSectionHeader);
+  // Every value non-finite in turn, and out of its sign rule where it has one.
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    bad = b;
+    blob_detail::StoreU32(bad.data() + 24 + 4 * i, 0x7FC00000u);
+    FixCrc(&bad);
+    EXPECT_EQ(Read(bad), TrimBlobError::kBadValue) << kTrimBlobFilterParamNames[i];
+    const uint8_t rule = kTrimBlobFilterParamRules[i];
+    if (rule == kTrimBlobParamAny) continue;
+    bad = b;
+    blob_detail::StoreU32(bad.data() + 24 + 4 * i,
+                          blob_detail::FloatToBits(rule == kTrimBlobParamPositive ? 0.0f : -1e-3f));
+    FixCrc(&bad);
+    EXPECT_EQ(Read(bad), TrimBlobError::kBadValue) << kTrimBlobFilterParamNames[i];
+  }
+  // A non-finite value beyond the known ids is refused too.
+  bad = FilterOnly(tuned, kTrimBlobFilterParamCount + 1);
+  blob_detail::StoreU32(bad.data() + 24 + 4 * kTrimBlobFilterParamCount, 0x7F800000u);
+  FixCrc(&bad);
+  EXPECT_EQ(Read(bad), TrimBlobError::kBadValue);
+  // The writer refuses what the reader would.
+  OrientationFilterParams<float> p = tuned;
+  p.accel_noise = 0.0f;
+  TrimBlobWriter w(nullptr, 0);
+  EXPECT_FALSE(w.AddFilterParams(p));
+  p = tuned;
+  p.mag_ref_tau = std::nanf("");
+  TrimBlobWriter w2(nullptr, 0);
+  EXPECT_FALSE(w2.AddFilterParams(p));
+}
+
+TEST(TrimBlobFilter, TableCoversEveryParameter) {
+  // Each member appears once; together they cover the whole struct (a parameter added to
+  // OrientationFilterParams needs an id here).
+  static_assert(sizeof(OrientationFilterParams<float>) == 4 * kTrimBlobFilterParamCount,
+                "OrientationFilterParams<float> has members without a blob id");
+  OrientationFilterParams<float> p;
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    p.*(kTrimBlobFilterParamMembers<float>[i]) = static_cast<float>(i);
+  }
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    EXPECT_EQ(p.*(kTrimBlobFilterParamMembers<float>[i]), static_cast<float>(i))
+        << kTrimBlobFilterParamNames[i] << " shares a member with another id";
+  }
+  // The defaults pass their own rules.
+  const OrientationFilterParams<float> d;
+  for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+    EXPECT_TRUE(TrimBlobParamValueOk(kTrimBlobFilterParamRules[i],
+                                     d.*(kTrimBlobFilterParamMembers<float>[i])))
+        << kTrimBlobFilterParamNames[i];
+  }
 }
 
 TEST(TrimBlobWriter, SmallBufferReportsTheSizeNeeded) {

@@ -3,9 +3,10 @@
 //
 // The first input byte picks the mode: even feeds the remaining bytes as they are (the reader
 // must reject garbage without reading out of bounds); odd first repairs the header's payload
-// length and the CRC, so mutations reach the section parser behind the CRC. On every accepted
-// blob the decoded contents are checked: pointers inside the blob, trims finite, and writing the
-// decoded trims again gives a blob the reader accepts with bit-identical values.
+// length and the CRC, so mutations reach the section parsers behind the CRC. On every accepted
+// blob the decoded contents are checked: pointers inside the blob, trims finite, filter
+// parameters within their rules, and writing the decoded trims and filter parameters again
+// gives a blob the reader accepts with bit-identical values.
 //
 // Built with -DTRIM_BLOB_FUZZ_SEEDS it is instead a program that writes seed blobs into a
 // directory: trimlab_blob_seeds DIR.
@@ -61,6 +62,16 @@ void CheckAccepted(const uint8_t* blob, size_t size, const TrimBlobContents& c) 
   for (const auto* s : {&c.filter_parameters, &c.classifier_model}) {
     if (s->present) Check(Inside(s->data, s->size, blob, size));
   }
+  Check(c.has_filter_params == c.filter_parameters.present);
+  if (c.has_filter_params) {
+    Check(c.filter_param_count >= 1);
+    Check(c.filter_parameters.size == 4u + 4u * c.filter_param_count);
+    for (uint16_t i = 0; i < trimlab::kTrimBlobFilterParamCount; ++i) {
+      Check(trimlab::TrimBlobParamValueOk(
+          trimlab::kTrimBlobFilterParamRules[i],
+          c.filter_params.*(trimlab::kTrimBlobFilterParamMembers<float>[i])));
+    }
+  }
   // Write the decoded sections again: the reader must accept the result and decode the same.
   TrimBlobWriter w(g_copy, sizeof(g_copy));
   const trimlab::SensorTrim<float>* trims[3] = {&c.trims.accelerometer, &c.trims.gyroscope,
@@ -71,6 +82,7 @@ void CheckAccepted(const uint8_t* blob, size_t size, const TrimBlobContents& c) 
   for (int i = 0; i < 3; ++i) {
     if (trims[i]->present) Check(w.AddSensor(ids[i], *trims[i]));
   }
+  if (c.has_filter_params) Check(w.AddFilterParams(c.filter_params));
   const size_t n = w.Finish();
   Check(n > 0);
   TrimBlobContents again;
@@ -79,6 +91,14 @@ void CheckAccepted(const uint8_t* blob, size_t size, const TrimBlobContents& c) 
     const trimlab::SensorTrim<float>* b[3] = {&again.trims.accelerometer, &again.trims.gyroscope,
                                               &again.trims.magnetometer};
     Check(SameTrim(*trims[i], *b[i]));
+  }
+  Check(again.has_filter_params == c.has_filter_params);
+  if (c.has_filter_params) {
+    Check(again.filter_param_count == trimlab::kTrimBlobFilterParamCount);
+    for (uint16_t i = 0; i < trimlab::kTrimBlobFilterParamCount; ++i) {
+      const auto member = trimlab::kTrimBlobFilterParamMembers<float>[i];
+      Check(SameBits(again.filter_params.*member, c.filter_params.*member));
+    }
   }
   Check(again.has_identity == c.has_identity);
   if (c.has_identity) {
@@ -136,7 +156,7 @@ int main(int argc, char** argv) {
   id.serial_size = 6;
   id.created_unix_s = 1714566896;
   id.trim_id = 0x12345678u;
-  for (int seed = 0; seed < 4; ++seed) {
+  for (int seed = 0; seed < 5; ++seed) {
     TrimBlobWriter w(g_blob, sizeof(g_blob));
     if (seed >= 1) w.AddIdentity(id);
     w.AddSensor(trimlab::kTrimBlobMagnetometer, t);
@@ -150,8 +170,16 @@ int main(int argc, char** argv) {
     }
     if (seed == 3) {
       const uint8_t body[5] = {1, 2, 3, 4, 5};
-      w.AddSection(trimlab::kTrimBlobFilterParameters, body, 5);
+      w.AddFilterParams(trimlab::OrientationFilterParams<float>());
       w.AddSection(0x8001, body, 3);
+    }
+    if (seed == 4) {
+      // An older blob's filter section: 2 parameters (count, flags, gyro_noise_density,
+      // gyro_rate_noise), the rest left at the reader's defaults.
+      uint8_t body[12] = {2, 0, 0, 0};
+      trimlab::blob_detail::StoreU32(body + 4, trimlab::blob_detail::FloatToBits(1e-3f));
+      trimlab::blob_detail::StoreU32(body + 8, trimlab::blob_detail::FloatToBits(2e-4f));
+      w.AddSection(trimlab::kTrimBlobFilterParameters, body, sizeof(body));
     }
     const size_t n = w.Finish();
     for (int mode = 0; mode < 2; ++mode) {

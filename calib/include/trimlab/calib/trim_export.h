@@ -27,14 +27,17 @@ Status CanonicalTrimJson(const nlohmann::json& trim, const std::string& name, st
 // The trim id stored in the blob's identity section: CRC-32 of the canonical JSON.
 uint32_t TrimIdOf(const std::string& canonical_json);
 
-// The blob of a trim: identity, the sensor sections present, then `extra`. Values must fit a
-// float; the result is read back with ReadTrimBlob before it is returned. Top-level sections
-// that have no blob encoding yet are listed in `notes` (nothing is dropped silently).
+// The blob of a trim: identity, the sensor sections present, the orientation_filter section
+// (blob section 0x0100) when present, then `extra`. Values must fit a float (and filter
+// parameters keep their range in float); the result is read back with ReadTrimBlob before it is
+// returned. Top-level sections that have no blob encoding yet are listed in `notes` (nothing is
+// dropped silently).
 Status TrimToBlob(const nlohmann::json& trim, const std::string& name, std::string* blob,
                   std::vector<std::string>* notes,
                   const std::vector<BlobExtraSection>& extra = {});
 
-// A C header (C99 and C++) defining `symbol` as a static const trimlab_trim with the trims.
+// A C header (C99 and C++) defining `symbol` as a static const trimlab_trim with the trims and
+// the orientation-filter parameters (present = 0 and zeros when the trim has none).
 // `symbol` must be a C identifier.
 Status TrimToCHeader(const nlohmann::json& trim, const std::string& name, const std::string& symbol,
                      std::string* header, std::vector<std::string>* notes);
@@ -46,13 +49,14 @@ std::string FormatFloatExact(float f);
 // Validates blob bytes (as read from `name`); the reader's error becomes a message naming it.
 // `contents` points into `blob`, which must outlive it.
 Status ReadBlob(const std::string& blob, const std::string& name, TrimBlobContents* contents);
-// Checks that a valid blob holds the same trims and identity as the trim JSON, to float
-// precision (each blob float within half a float ulp of the JSON value). Mismatches are
+// Checks that a valid blob holds the same trims, filter parameters and identity as the trim
+// JSON, to float precision (each blob float within half a float ulp of the JSON value). Mismatches are
 // InvalidInput listing what differs; a differing trim id alone is a note.
 Status VerifyBlobAgainstTrim(const std::string& blob, const std::string& blob_name,
                              const nlohmann::json& trim, const std::string& trim_name,
                              std::vector<std::string>* notes);
-// A readable summary of a valid blob: sections with ids and sizes, identity, totals.
-std::string DescribeBlob(const std::string& blob);
+// A readable summary of a valid blob: sections with ids and sizes, identity, totals; with
+// `values`, also the filter parameters by name.
+std::string DescribeBlob(const std::string& blob, bool values = false);
 
 }  // namespace trimlab::calib

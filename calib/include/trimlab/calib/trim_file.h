@@ -21,6 +21,11 @@
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/trim.h"
 
+namespace trimlab {
+template <typename T>
+struct OrientationFilterParams;  // estimators/orientation_filter.h
+}  // namespace trimlab
+
 namespace trimlab::calib {
 
 inline constexpr const char* kTrimFormat = "trimlab-trim";
@@ -30,6 +35,13 @@ inline constexpr const char* kUnidentifiedDevice = "unidentified";
 // The provenance value written when a pipeline did not record a field.
 inline constexpr const char* kUnrecorded = "unrecorded";
 inline constexpr int kMaxDeviceStringLength = 64;
+
+// The orientation-filter section (docs/trim-format.md, "orientation_filter"): a FILTER.json
+// document (calib/filter_params.h: "format", "version", "params" with every parameter as
+// {"value", "unit"}) plus "provenance" {"pipeline": "filter-params", "source", "tool_version"}.
+// It has no creation time, so that the same FILTER.json merged into the same trim always gives
+// the same bytes (and the same trim id and blob).
+inline constexpr const char* kFilterSectionKey = "orientation_filter";
 
 // Top-level keys that are metadata, not sections.
 bool IsTrimMetadataKey(const std::string& key);
@@ -121,6 +133,19 @@ Status TrimBundleFromJson(const nlohmann::json& trim, const std::string& name,
 nlohmann::json SensorTrimToJson(const SensorTrim<double>& trim);
 Status SensorTrimFromJson(const nlohmann::json& section, const std::string& where,
                           SensorTrim<double>* trim);
+
+// The orientation_filter section holding `params` (every parameter, canonical units), made from
+// `source` (the FILTER.json path as given, for provenance).
+nlohmann::json FilterSectionFromParams(const OrientationFilterParams<double>& params,
+                                       const std::string& source);
+// The parameters of the trim's orientation_filter section (parameters it does not list keep
+// their defaults); *present is false, and *params the defaults, when the trim has none.
+Status FilterParamsFromTrim(const nlohmann::json& trim, const std::string& name, bool* present,
+                            OrientationFilterParams<double>* params);
+// Reads FILTER.json at `filter_path` and puts it into `trim` as its orientation_filter section,
+// replacing one already there (with a note when its values differ). `trim_name` names the trim.
+Status SetTrimFilterParams(const std::string& filter_path, const std::string& trim_name,
+                           nlohmann::json* trim, std::vector<std::string>* notes);
 
 // "YYYY-MM-DDTHH:MM:SSZ" for the current time (UTC).
 std::string TrimTimestampNow();

@@ -13,18 +13,22 @@
 //                 0xFFFFFFFF; "123456789" -> 0xCBF43926) over bytes [0, 12+L)
 //
 // A blob is exactly 16 + L bytes: shorter (truncated) or longer (trailing bytes) is corrupt.
-// Sensor sections hold SensorTrim<float> (estimators/trim.h); section ids are in TrimBlobId.
+// Sensor sections hold SensorTrim<float> (estimators/trim.h); the filter-parameter section holds
+// OrientationFilterParams<float> (estimators/orientation_filter.h) as a count and floats by
+// parameter id; section ids are in TrimBlobId.
 //
 // Header-only, no heap, no exceptions, no RTTI, no printing. Multi-byte values are assembled from
 // bytes with shifts, so the code is independent of the host's endianness and alignment; floats
 // are IEEE-754 binary32 (checked at compile time).
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <limits>
 
+#include "trimlab/estimators/orientation_filter.h"
 #include "trimlab/estimators/trim.h"
 
 namespace trimlab {
@@ -39,7 +43,7 @@ enum TrimBlobId : uint16_t {
   kTrimBlobMagnetometer = 0x0003,   // SensorTrim
   // 0x0004-0x000F: reserved for further sensor trims (barometer, ...), same body layout.
   kTrimBlobDeviceIdentity = 0x0010,  // device id, serial, creation time, trim id
-  kTrimBlobFilterParameters = 0x0100,  // orientation-filter parameters (tuning issue); opaque here
+  kTrimBlobFilterParameters = 0x0100,  // OrientationFilterParams (body 4 + 4 * count bytes)
   // 0x0101-0x01FF: reserved for further filter parameter sets.
   kTrimBlobClassifierModel = 0x0200,  // classifier model (learning issue); opaque here
   // 0x0201-0x02FF: reserved for further models. 0x8000-0xFFFF: application-defined.
@@ -55,6 +59,93 @@ inline constexpr size_t kTrimBlobMinSize = kTrimBlobHeaderSize + kTrimBlobCrcSiz
 // order >= 1 the reference temperature (4) and 3 * order coefficients.
 inline constexpr uint32_t kTrimBlobSensorBodySize[3] = {52, 68, 80};
 inline constexpr uint16_t kTrimBlobMaxIdLength = 64;  // device_id and serial, printable ASCII
+
+// ---- orientation-filter parameters (section 0x0100) ----------------------------------------
+//
+// Body: u16 count N (>= 1), u16 flags (0), then N floats, the float at 4 + 4 * i holding the
+// parameter with id i below. Ids are assigned here only and never reused or reordered: a new
+// filter parameter gets the next id. A reader takes the ids it knows, leaves parameters the blob
+// does not hold (N smaller than it knows: an older blob) at their defaults, and skips ids beyond
+// the ones it knows (a newer blob), after checking that they are finite.
+inline constexpr uint16_t kTrimBlobFilterParamCount = 25;
+
+// What a parameter's value must satisfy (the filter divides by it or takes its root).
+enum TrimBlobParamRule : uint8_t {
+  kTrimBlobParamAny = 0,          // any finite value
+  kTrimBlobParamNonNegative = 1,  // >= 0
+  kTrimBlobParamPositive = 2,     // > 0
+};
+
+// Member of OrientationFilterParams<T> per parameter id.
+template <typename T>
+inline constexpr T OrientationFilterParams<T>::*kTrimBlobFilterParamMembers[kTrimBlobFilterParamCount] = {
+    &OrientationFilterParams<T>::gyro_noise_density,        // 0
+    &OrientationFilterParams<T>::gyro_rate_noise,           // 1
+    &OrientationFilterParams<T>::gyro_bias_random_walk,     // 2
+    &OrientationFilterParams<T>::gyro_bias_sigma_init,      // 3
+    &OrientationFilterParams<T>::gyro_bias_max,             // 4
+    &OrientationFilterParams<T>::accel_noise,               // 5
+    &OrientationFilterParams<T>::accel_filter_tau,          // 6
+    &OrientationFilterParams<T>::accel_gate,                // 7
+    &OrientationFilterParams<T>::gravity,                   // 8
+    &OrientationFilterParams<T>::mag_noise,                 // 9
+    &OrientationFilterParams<T>::declination,               // 10
+    &OrientationFilterParams<T>::rest_gyro_threshold,       // 11
+    &OrientationFilterParams<T>::rest_accel_threshold,      // 12
+    &OrientationFilterParams<T>::rest_filter_tau,           // 13
+    &OrientationFilterParams<T>::rest_min_time,             // 14
+    &OrientationFilterParams<T>::mag_norm_threshold,        // 15
+    &OrientationFilterParams<T>::mag_dip_threshold,         // 16
+    &OrientationFilterParams<T>::mag_current_tau,           // 17
+    &OrientationFilterParams<T>::mag_ref_tau,               // 18
+    &OrientationFilterParams<T>::mag_new_time,              // 19
+    &OrientationFilterParams<T>::mag_new_first_time,        // 20
+    &OrientationFilterParams<T>::mag_new_min_gyro,          // 21
+    &OrientationFilterParams<T>::mag_min_undisturbed_time,  // 22
+    &OrientationFilterParams<T>::mag_max_rejection_time,    // 23
+    &OrientationFilterParams<T>::mag_rejection_factor,      // 24
+};
+
+inline constexpr uint8_t kTrimBlobFilterParamRules[kTrimBlobFilterParamCount] = {
+    kTrimBlobParamPositive,     kTrimBlobParamNonNegative, kTrimBlobParamNonNegative,  // 0-2
+    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamPositive,     // 3-5
+    kTrimBlobParamNonNegative,  kTrimBlobParamPositive,    kTrimBlobParamPositive,     // 6-8
+    kTrimBlobParamPositive,     kTrimBlobParamAny,         kTrimBlobParamAny,          // 9-11
+    kTrimBlobParamAny,          kTrimBlobParamNonNegative, kTrimBlobParamAny,          // 12-14
+    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamNonNegative,  // 15-17
+    kTrimBlobParamNonNegative,  kTrimBlobParamAny,         kTrimBlobParamAny,          // 18-20
+    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamAny,          // 21-23
+    kTrimBlobParamPositive,                                                            // 24
+};
+
+// Names (as in FILTER.json) and units per parameter id, for tools and documentation. The reader
+// does not use them, so they cost a device nothing unless it prints them.
+inline constexpr const char* kTrimBlobFilterParamNames[kTrimBlobFilterParamCount] = {
+    "gyro_noise_density",   "gyro_rate_noise",         "gyro_bias_random_walk",
+    "gyro_bias_sigma_init", "gyro_bias_max",           "accel_noise",
+    "accel_filter_tau",     "accel_gate",              "gravity",
+    "mag_noise",            "declination",             "rest_gyro_threshold",
+    "rest_accel_threshold", "rest_filter_tau",         "rest_min_time",
+    "mag_norm_threshold",   "mag_dip_threshold",       "mag_current_tau",
+    "mag_ref_tau",          "mag_new_time",            "mag_new_first_time",
+    "mag_new_min_gyro",     "mag_min_undisturbed_time", "mag_max_rejection_time",
+    "mag_rejection_factor",
+};
+inline constexpr const char* kTrimBlobFilterParamUnits[kTrimBlobFilterParamCount] = {
+    "rad/s/sqrt(Hz)", "sqrt(s)", "rad/s^2/sqrt(Hz)", "rad/s", "rad/s", "m/s^2", "s", "m/s^2",
+    "m/s^2",          "uT",      "rad",              "rad/s", "m/s^2", "s",     "s", "1",
+    "rad",            "s",       "s",                "s",     "s",     "rad/s", "s", "s",
+    "1",
+};
+
+// Whether `v` is an acceptable value for a parameter with `rule` (finite, and the sign rule).
+template <typename T>
+inline bool TrimBlobParamValueOk(uint8_t rule, const T& v) {
+  if (!std::isfinite(v)) return false;
+  if (rule == kTrimBlobParamPositive) return v > T(0);
+  if (rule == kTrimBlobParamNonNegative) return v >= T(0);
+  return true;
+}
 
 enum class TrimBlobError : uint8_t {
   kOk = 0,
@@ -86,7 +177,8 @@ inline const char* TrimBlobErrorMessage(TrimBlobError e) {
     case TrimBlobError::kDuplicateSection: return "a section appears twice";
     case TrimBlobError::kBadSectionSize: return "a section has the wrong body length";
     case TrimBlobError::kBadValue:
-      return "a section holds an invalid value (non-finite, singular matrix, bad order or id)";
+      return "a section holds an invalid value (non-finite, singular matrix, bad order or id, "
+             "or a filter parameter out of its range)";
   }
   return "unknown error";
 }
@@ -184,7 +276,12 @@ struct TrimBlobContents {
   TrimBundle<float> trims;  // sensor sections; absent sensors have present == false
   bool has_identity = false;
   TrimBlobIdentity identity;
-  TrimBlobSectionRef filter_parameters;  // section 0x0100
+  // Section 0x0100 decoded: the parameters it holds, the others at their defaults (all defaults
+  // when the blob has no such section, has_filter_params == false).
+  bool has_filter_params = false;
+  OrientationFilterParams<float> filter_params;
+  uint16_t filter_param_count = 0;  // N of the section (> kTrimBlobFilterParamCount: newer blob)
+  TrimBlobSectionRef filter_parameters;  // section 0x0100, its raw body
   TrimBlobSectionRef classifier_model;   // section 0x0200
   uint16_t section_count = 0;
   uint16_t unknown_section_count = 0;  // sections skipped because their id is not known here
@@ -247,6 +344,27 @@ inline TrimBlobError ParseIdentity(const uint8_t* b, uint32_t size, TrimBlobIden
   return TrimBlobError::kOk;
 }
 
+// Section 0x0100 (layout at kTrimBlobFilterParamCount): overwrites the parameters the body holds
+// in `out`, which keeps the others (the defaults, as ReadTrimBlob passes it). On an error `out`
+// may be partly written: ReadTrimBlob then discards it.
+inline TrimBlobError ParseFilterParams(const uint8_t* b, uint32_t size,
+                                       OrientationFilterParams<float>* out, uint16_t* count) {
+  if (size < 4) return TrimBlobError::kBadSectionSize;
+  const uint16_t n = LoadU16(b);
+  if (LoadU16(b + 2) != 0) return TrimBlobError::kBadSectionHeader;
+  if (n == 0 || size != 4u + 4u * n) return TrimBlobError::kBadSectionSize;
+  for (uint32_t i = 0; i < n; ++i) {
+    const uint32_t bits = LoadU32(b + 4 + 4 * i);
+    if (!FiniteBits(bits)) return TrimBlobError::kBadValue;
+    if (i >= kTrimBlobFilterParamCount) continue;
+    const float v = BitsToFloat(bits);
+    if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], v)) return TrimBlobError::kBadValue;
+    out->*(kTrimBlobFilterParamMembers<float>[i]) = v;
+  }
+  *count = n;
+  return TrimBlobError::kOk;
+}
+
 }  // namespace blob_detail
 
 // Validates a whole blob (magic, version, length, CRC, then every section) and decodes it into
@@ -306,6 +424,10 @@ inline TrimBlobError ReadTrimBlob(const uint8_t* data, size_t size, TrimBlobCont
         break;
       case kTrimBlobFilterParameters:
         bit = 1u << 4;
+        if (!(seen & bit)) {
+          e = ParseFilterParams(body, body_size, &c.filter_params, &c.filter_param_count);
+        }
+        c.has_filter_params = true;
         c.filter_parameters = TrimBlobSectionRef{true, body, body_size};
         break;
       case kTrimBlobClassifierModel:
@@ -411,7 +533,23 @@ class TrimBlobWriter {
     return ok_;
   }
 
-  // Any section with an opaque body (filter parameters, classifier models, application data).
+  // The orientation-filter parameters (section 0x0100), all kTrimBlobFilterParamCount of them.
+  // Fails for a value outside its rule (non-finite, or a sign the filter cannot use).
+  bool AddFilterParams(const OrientationFilterParams<float>& p) {
+    using namespace blob_detail;
+    uint8_t body[4 + 4 * kTrimBlobFilterParamCount];
+    StoreU16(body, kTrimBlobFilterParamCount);
+    StoreU16(body + 2, 0);
+    for (uint32_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
+      const float v = p.*(kTrimBlobFilterParamMembers<float>[i]);
+      if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], v)) return Fail();
+      StoreU32(body + 4 + 4 * i, FloatToBits(v));
+    }
+    return AddSection(kTrimBlobFilterParameters, body, sizeof(body));
+  }
+
+  // Any section with an opaque body (classifier models, application data, or a filter-parameter
+  // body built by the caller).
   bool AddSection(uint16_t id, const uint8_t* body, uint32_t size) {
     if (size > 0 && body == nullptr) return Fail();
     if (!BeginSection(id, size)) return false;

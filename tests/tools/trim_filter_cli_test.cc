@@ -1,0 +1,118 @@
+// Filter parameters through export and verify: --filter-params puts FILTER.json into the blob
+// (section 0x0100) and the C header, verify checks them, and the same parameters kept in the
+// trim file itself give the identical blob.
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "cli_util.h"
+
+namespace trimlab::testing {
+namespace {
+
+const char kTrim[] = R"({
+  "format": "trimlab-trim", "version": 1, "device_id": "board-7", "serial": "S7",
+  "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0",
+  "magnetometer": {
+    "matrix": [1.04, 0.021, -0.013, 0.021, 0.97, 0.034, -0.013, 0.034, 0.99],
+    "offset": [12.5, -30.25, 4.125], "field_strength": 48.5,
+    "provenance": {"pipeline": "mag", "capture": "cap.csv", "model": "ellipsoid",
+                   "options": {}, "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0"}}
+})";
+
+const char kFilter[] = R"({"format": "trimlab-filter", "version": 1,
+  "params": {"accel_noise": 0.45, "mag_noise": {"value": 3.3, "unit": "uT"},
+             "declination": {"value": -15, "unit": "deg"}}})";
+
+class FilterCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    trim_ = TempPath("filter_trim.json");
+    filter_ = TempPath("filter_FILTER.json");
+    WriteText(trim_, kTrim);
+    WriteText(filter_, kFilter);
+  }
+  std::string trim_, filter_;
+};
+
+TEST_F(FilterCli, ExportCarriesTheParametersAndVerifyChecksThem) {
+  const std::string blob = TempPath("filter.bin");
+  CliResult r = RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+                       " --format blob --output " + blob + " --verbose");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("section 0x0100 filter parameters"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("accel_noise                0.45"), std::string::npos) << r.out;
+  // Against the trim with the same FILTER.json: match. Against the trim alone: the blob has a
+  // section the trim does not.
+  r = RunCli("verify --blob " + blob + " --trim " + trim_ + " --filter-params " + filter_);
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("with " + filter_ + " to float precision"), std::string::npos) << r.out;
+  r = RunCli("verify --blob " + blob + " --trim " + trim_);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find("orientation_filter is in the blob but not in the trim"), std::string::npos)
+      << r.out;
+  // Other parameter values: the differing one is named.
+  const std::string other = TempPath("filter_other.json");
+  WriteText(other, R"({"format": "trimlab-filter", "version": 1,
+    "params": {"accel_noise": 0.46, "mag_noise": 3.3, "declination": {"value": -15, "unit": "deg"}}})");
+  r = RunCli("verify --blob " + blob + " --trim " + trim_ + " --filter-params " + other);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find("orientation_filter.accel_noise: blob 0.449999988"), std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("orientation_filter.mag_noise"), std::string::npos) << r.out;
+  EXPECT_EQ(RunCli("verify --blob " + blob + " --filter-params " + filter_).exit_code, 2);
+
+  // The C header carries them too.
+  const std::string header = TempPath("filter.h");
+  ASSERT_EQ(RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+                   " --format c-header --output " + header)
+                .exit_code,
+            0);
+  const std::string h = ReadText(header);
+  EXPECT_NE(h.find("trimlab_filter_params orientation_filter;"), std::string::npos);
+  EXPECT_NE(h.find("/* orientation_filter */ {\n        1,"), std::string::npos) << h;
+}
+
+// One container: the parameters kept in the trim file export to the same bytes as the
+// parameters given at export time.
+TEST_F(FilterCli, ParametersKeptInTheTrimFileGiveTheSameBlob) {
+  const std::string first = TempPath("filter_first.bin"), second = TempPath("filter_second.bin");
+  ASSERT_EQ(RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+                   " --format blob --output " + first)
+                .exit_code,
+            0);
+  // Store the section in the trim file itself (the output may be the input: atomic write).
+  CliResult r = RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+                       " --format json --output " + trim_);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(ReadText(trim_).find("\"orientation_filter\""), std::string::npos);
+  r = RunCli("export --trim " + trim_ + " --format blob --output " + second);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(ReadText(first), ReadText(second));
+  r = RunCli("verify --blob " + second + " --trim " + trim_);
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(r.out.find("trim id differs"), std::string::npos) << r.out;
+}
+
+TEST_F(FilterCli, BadFilterJsonIsExit2AndWritesNothing) {
+  const std::string out = TempPath("filter_keep.bin");
+  WriteText(out, "keep me");
+  const std::string bad = TempPath("filter_bad.json");
+  WriteText(bad, R"({"format": "trimlab-filter", "version": 1, "params": {"acel_noise": 0.4}})");
+  CliResult r = RunCli("export --trim " + trim_ + " --filter-params " + bad +
+                       " --format blob --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(bad + ": params.acel_noise: unknown parameter"), std::string::npos) << r.out;
+  r = RunCli("export --trim " + trim_ + " --filter-params " + TempPath("no_such_filter.json") +
+             " --format blob --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  // A value a float turns into one the filter cannot use.
+  WriteText(bad, R"({"format": "trimlab-filter", "version": 1, "params": {"accel_gate": 1e-60}})");
+  r = RunCli("export --trim " + trim_ + " --filter-params " + bad + " --format blob --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find("accel_gate: value 1e-60 becomes 0.0 in float"), std::string::npos) << r.out;
+  EXPECT_EQ(ReadText(out), "keep me");
+}
+
+}  // namespace
+}  // namespace trimlab::testing
