@@ -123,24 +123,27 @@ int main(int argc, char** argv) {
       // between the true and the filter's arbitrary heading frame), keep the tilt.
       Eigen::Vector4d err = trimlab_test::QMul(s.q_true, trimlab_test::QConj(imu.quaternion()));
       const double psi = 2.0 * std::atan2(err[3], err[0]);
-      err = trimlab_test::QMul(Eigen::Vector4d(std::cos(0.5 * psi), 0, 0, -std::sin(0.5 * psi)), err);
+      const Eigen::Vector4d undo(std::cos(0.5 * psi), 0, 0, -std::sin(0.5 * psi));
+      err = trimlab_test::QMul(undo, err);
       Eigen::Matrix<double, 6, 1> e6;
-      e6 << trimlab_test::ErrorEarth(err, Eigen::Vector4d(1, 0, 0, 0)), s.bias_true - imu.gyro_bias();
+      e6 << trimlab_test::ErrorEarth(err, Eigen::Vector4d(1, 0, 0, 0)),
+          s.bias_true - imu.gyro_bias();
       blocks[5].sum[next] += Nees(e6, imu.covariance(), kTilt);
       blocks[6].sum[next] += Nees(e6, imu.covariance(), kBias);
       ++next;
     }
   }
 
-  std::printf("orientation filter NEES: %d Monte Carlo runs of %.0f s at %.0f Hz, matched parameters\n"
-              "(mean over runs; two-sided 95%% band of chi-square(k runs) / runs)\n\n",
+  std::printf("orientation filter NEES: %d Monte Carlo runs of %.0f s at %.0f Hz, matched "
+              "parameters\n(mean over runs; two-sided 95%% band of chi-square(k runs) / runs)\n\n",
               runs, FLAGS_duration, FLAGS_rate);
   std::printf("%-12s %3s %17s |", "block", "k", "95% band");
   for (size_t j = 0; j < nc; ++j) std::printf(" %5.0fs", checkpoints[j] / FLAGS_rate);
   std::printf(" | in band  mean\n");
   for (const Block& b : blocks) {
     const double dof = static_cast<double>(b.dof) * runs;
-    const double lo = ChiSquareQuantile(0.025, dof) / runs, hi = ChiSquareQuantile(0.975, dof) / runs;
+    const double lo = ChiSquareQuantile(0.025, dof) / runs;
+    const double hi = ChiSquareQuantile(0.975, dof) / runs;
     std::printf("%-12s %3d   [%6.3f, %6.3f] |", b.name, b.dof, lo, hi);
     int in = 0;
     double mean = 0;

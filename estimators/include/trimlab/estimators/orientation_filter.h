@@ -269,7 +269,7 @@ struct OrientationFilterCoefficients {
   T q_bias = T(0);      // (rad/s)^2 per update: gyro_bias_random_walk^2 * dt
   T r_accel = T(0);     // rad^2: (accel_noise / gravity)^2
   T r_rest = T(0);      // (rad/s)^2: rest bias measurement, gyro_noise_density^2 / dt
-  T k_accel = T(1);     // low-pass gains dt / (tau + dt)
+  T k_accel = T(1);     // first-order gains dt / (tau + dt); k_accel: gating's (|f| - g)^2
   T k_accel_pos = T(0);  // accelerometer low-pass (second order): dt * 2 / tau^2, 1/s
   T k_accel_vel = T(0);  // dt * 2 / tau (0 and 0: no filter)
   T k_rest = T(1);
@@ -314,7 +314,7 @@ struct OrientationFilterState {
   Vec3 gyro_bias = Vec3::Zero();                         // rad/s, sensor frame
   Eigen::Matrix<T, 6, 6> covariance = Eigen::Matrix<T, 6, 6>::Zero();  // [dtheta, db]
   Vec3 accel_lp_inertial = Vec3::Zero();                 // filtered specific force in I, m/s^2
-  Vec3 accel_lp_rate_inertial = Vec3::Zero();            // its rate of change (low-pass state), m/s^3
+  Vec3 accel_lp_rate_inertial = Vec3::Zero();            // its rate (low-pass state), m/s^3
   T accel_dev2_lp = T(0);                                // low-pass (|f| - g)^2, (m/s^2)^2
   // Rest detection.
   Vec3 rest_gyro_lp = Vec3::Zero();
