@@ -114,17 +114,20 @@ class NewtonDecrementStop : public ceres::IterationCallback {
     if (!s.valid) return ceres::SOLVER_CONTINUE;
     const int tw = manifold_ != nullptr ? manifold_->TangentSize() : 0;
     const int t = 3 + tw + 1;
-    Eigen::MatrixXd p = Eigen::MatrixXd::Zero(10, t);
+    // Sizes bounded by 10 (no heap).
+    using Tangent = Eigen::Matrix<double, 10, Eigen::Dynamic, 0, 10, 9>;
+    using Square = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 9, 9>;
+    Tangent p = Tangent::Zero(10, t);
     p.topLeftCorner(3, 3).setIdentity();
     if (manifold_ != nullptr) {
-      Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor> plus(6, tw);
+      Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor, 6, 5> plus(6, tw);
       if (!manifold_->PlusJacobian(s.w, plus.data())) return ceres::SOLVER_CONTINUE;
       p.block(3, 3, 6, tw) = plus;
     }
     p(9, t - 1) = 1.0;
-    const Eigen::MatrixXd ht = p.transpose() * s.h * p;
-    const Eigen::VectorXd gt = p.transpose() * s.g;
-    Eigen::LDLT<Eigen::MatrixXd> ldlt(ht);
+    const Square ht = p.transpose() * s.h * p;
+    const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 9, 1> gt = p.transpose() * s.g;
+    Eigen::LDLT<Square> ldlt(ht);
     if (ldlt.info() != Eigen::Success) return ceres::SOLVER_CONTINUE;
     decrement_ = gt.dot(ldlt.solve(gt));
     return std::isfinite(decrement_) && decrement_ < epsilon2_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY
@@ -318,10 +321,10 @@ Status FitMagAlgebraic(const std::vector<Eigen::Vector3d>& raw, MagModel model, 
 namespace {
 
 // The refinement on samples already laid out for the cost functions; `start_residuals`, when
-// given, are the distances at `start` (saves a pass).
+// given, are the distances at `start` and `start_sigma` their RobustSigma (saves a pass).
 Status RefineImpl(const std::vector<Eigen::Vector3d>& raw, const problems::MagEllipsoidSamples& samples,
                   MagModel model, const MagParams& start, const MagRefineOptions& options,
-                  const std::vector<double>* start_residuals, MagFit* fit) {
+                  const std::vector<double>* start_residuals, double start_sigma, MagFit* fit) {
   const int p = MagModelParameters(model);
   const int n = static_cast<int>(raw.size());
   if (n <= p) {
@@ -355,12 +358,14 @@ Status RefineImpl(const std::vector<Eigen::Vector3d>& raw, const problems::MagEl
   std::vector<double> residuals;
   const bool start_unchanged = (current.matrix - start.matrix).cwiseAbs().maxCoeff() < 1e-12 &&
                                std::fabs(current.field - start.field) <= 1e-12 * start.field;
+  double sigma;
   if (start_residuals != nullptr && start_unchanged) {
     residuals = *start_residuals;
+    sigma = start_sigma;
   } else {
     Distances(samples, current, &residuals);
+    sigma = RobustSigma(residuals);
   }
-  double sigma = RobustSigma(residuals);
   const double sigma_floor = 1e-9 * b;
   sigma = std::max(sigma, sigma_floor);
 
@@ -383,6 +388,7 @@ Status RefineImpl(const std::vector<Eigen::Vector3d>& raw, const problems::MagEl
   solver.num_threads = 1;
 
   bool converged = true;
+  double residual_sigma = sigma;  // RobustSigma(residuals), without the floor
   for (int round = 0; round < 4; ++round) {
     // Hessian reuse within 2 standard deviations of the optimum (see the cost's comment).
     cost = std::make_unique<problems::MagEllipsoidCompressedCost>(&samples, sigma, kind,
@@ -420,7 +426,8 @@ Status RefineImpl(const std::vector<Eigen::Vector3d>& raw, const problems::MagEl
     } else {
       Distances(samples, current, &residuals);
     }
-    const double sigma_new = std::max(RobustSigma(residuals), sigma_floor);
+    residual_sigma = RobustSigma(residuals);
+    const double sigma_new = std::max(residual_sigma, sigma_floor);
     // A robust fit started from a disturbed closed-form guess over-estimates the noise at first;
     // once the fit settles the scale shrinks, and the loss is re-scaled from the new estimate.
     const bool rescale = kind != problems::RobustKind::kNone && sigma_new < 0.7 * sigma;
@@ -430,7 +437,7 @@ Status RefineImpl(const std::vector<Eigen::Vector3d>& raw, const problems::MagEl
   if (!(b > 0)) return Status::InvalidInput("the magnetometer refinement gave a non-positive field");
 
   // Inliers, noise, rejected samples.
-  const double threshold = options.reject_sigmas * RobustSigma(residuals);
+  const double threshold = options.reject_sigmas * residual_sigma;
   out.rejected_mask.assign(raw.size(), 0);
   double ss = 0;
   int inliers = 0;
@@ -514,7 +521,7 @@ Status RefineMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
                       const MagParams& start, const MagRefineOptions& options, MagFit* fit) {
   if (model == MagModel::kAuto) model = MagModel::kEllipsoid;
   const problems::MagEllipsoidSamples samples(raw);
-  return RefineImpl(raw, samples, model, start, options, nullptr, fit);
+  return RefineImpl(raw, samples, model, start, options, nullptr, 0.0, fit);
 }
 
 Status FitMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
@@ -528,6 +535,7 @@ Status FitMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
   const problems::MagEllipsoidSamples samples(raw);
   std::vector<double> r;
   Distances(samples, start, &r);
+  double r_sigma = RobustSigma(r);  // kept in step with r
   // Disturbances pull a closed-form fit much more than the refinement, and a start far from the
   // truth also inflates the noise estimate that scales the robust loss. So the closed-form fit is
   // repeated without the samples beyond algebraic_trim_sigmas robust sigmas until the kept set no
@@ -539,7 +547,7 @@ Status FitMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
       std::vector<uint8_t> kept_mask(raw.size(), 1);
       bool dropped = false;
       for (int round = 0; round < 6; ++round) {
-        const double limit = options.algebraic_trim_sigmas * RobustSigma(r);
+        const double limit = options.algebraic_trim_sigmas * r_sigma;
         std::vector<Eigen::Vector3d> kept;
         bool changed = false;
         for (size_t i = 0; i < raw.size(); ++i) {
@@ -553,13 +561,14 @@ Status FitMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
         if (!FitMagAlgebraic(kept, model, &trimmed).ok()) break;
         start = trimmed;
         Distances(samples, start, &r);
+        r_sigma = RobustSigma(r);
         dropped = true;
       }
       return dropped;
     };
     const bool dropped = trim();
     // A spread above 2 % of the field is far beyond sensor noise (0.3-1 % typically).
-    const bool wide = RobustSigma(r) > 0.02 * start.field;
+    const bool wide = r_sigma > 0.02 * start.field;
     if (dropped || wide) {
       // Disturbed data: a few heavy disturbances can pull a closed-form fit so far that trimming
       // keeps them (their residuals hide in the inflated spread). Least median of squares over
@@ -594,10 +603,11 @@ Status FitMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
       }
       start = best_start;
       Distances(samples, start, &r);
+      r_sigma = RobustSigma(r);
       trim();
     }
   }
-  return RefineImpl(raw, samples, model, start, options, &r, fit);
+  return RefineImpl(raw, samples, model, start, options, &r, r_sigma, fit);
 }
 
 // ---- predicted direction error ----------------------------------------------------------------------

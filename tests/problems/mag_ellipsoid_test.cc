@@ -345,9 +345,9 @@ TEST(MagEllipsoidBatchCost, AgreesWithPerSampleResidualsAndCeresLosses) {
   }
 }
 
-// The compressed cost (11 residuals) has the batch cost's squared norm, gradient J'e and
-// Gauss-Newton matrix J'J, with and without a Jacobian, for every loss, and for sample counts
-// that are not whole SIMD packets.
+// The compressed cost (11 residuals) has the batch cost's squared norm and gradient J'e, with and
+// without a Jacobian, and the reweighted Gauss-Newton matrix, for every loss, and for sample
+// counts that are not whole SIMD packets.
 TEST(MagEllipsoidCompressedCost, MatchesTheBatchCostsNormalEquations) {
   std::mt19937_64 rng(37);
   for (RobustKind kind : {RobustKind::kNone, RobustKind::kHuber, RobustKind::kCauchy}) {
@@ -379,8 +379,31 @@ TEST(MagEllipsoidCompressedCost, MatchesTheBatchCostsNormalEquations) {
       Eigen::MatrixXd full_b(points.size(), 10), full_c(11, 10);
       full_b << jb[0], jb[1], jb[2];
       full_c << jc[0], jc[1], jc[2];
-      const Eigen::MatrixXd h_b = full_b.transpose() * full_b, h_c = full_c.transpose() * full_c;
-      EXPECT_LT((h_c - h_b).norm(), 1e-9 * h_b.norm()) << "loss " << static_cast<int>(kind) << " n " << n;
+      // The Gauss-Newton matrix is the reweighted one, sum omega_i j_i j_i' with the plain
+      // whitened residuals x_i, their Jacobian rows j_i and omega = rho' + 2 s rho'' (s = x^2)
+      // where positive, else rho'; without a loss it is the batch cost's J'J.
+      MagEllipsoidBatchCost plain(&points, 0.3, RobustKind::kNone, 3.0);
+      const auto jp = UserJacobians(plain, blocks);
+      std::vector<double> xp(points.size());
+      ASSERT_TRUE(plain.Evaluate(ptr.data(), xp.data(), nullptr));
+      Eigen::MatrixXd full_p(points.size(), 10);
+      full_p << jp[0], jp[1], jp[2];
+      Eigen::MatrixXd h_w = Eigen::MatrixXd::Zero(10, 10);
+      for (size_t i = 0; i < points.size(); ++i) {
+        const double ax = std::fabs(xp[i]);
+        const double q = xp[i] * xp[i] / 9.0;
+        const double omega = kind == RobustKind::kNone    ? 1.0
+                             : kind == RobustKind::kHuber ? (ax <= 3.0 ? 1.0 : 3.0 / ax)
+                             : q < 1                      ? (1 - q) / ((1 + q) * (1 + q))
+                                                          : 1.0 / (1.0 + q);
+        h_w += omega * full_p.row(static_cast<Eigen::Index>(i)).transpose() *
+               full_p.row(static_cast<Eigen::Index>(i));
+      }
+      const Eigen::MatrixXd h_c = full_c.transpose() * full_c;
+      EXPECT_LT((h_c - h_w).norm(), 1e-9 * h_w.norm()) << "loss " << static_cast<int>(kind) << " n " << n;
+      if (kind == RobustKind::kNone) {
+        EXPECT_LT((h_c - full_b.transpose() * full_b).norm(), 1e-9 * h_w.norm());
+      }
       const Eigen::VectorXd g_b = full_b.transpose() * e_b, g_c = full_c.transpose() * e_c;
       EXPECT_LT((g_c - g_b).norm(), 1e-9 * (1 + g_b.norm()));
       // The snapshot keeps the plain distances of every sample.
@@ -395,6 +418,28 @@ TEST(MagEllipsoidCompressedCost, MatchesTheBatchCostsNormalEquations) {
       }
     }
   }
+}
+
+// The Cauchy cost is summed as the logarithm of a product of the factors 1 + x^2 / c^2; with
+// many far outliers (factors ~1e11 each) over many packets it still equals the batch cost's sum.
+TEST(MagEllipsoidCompressedCost, CauchyCostOverManyFarOutliersMatchesTheBatchCost) {
+  std::mt19937_64 rng(43);
+  const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
+  const Eigen::Vector3d v(3, 4, 5);
+  auto points = EllipsoidPoints(v, w, 40, 301, 0.3, &rng);
+  for (size_t i = 0; i < points.size(); i += 3) points[i] += Eigen::Vector3d(3e5, -2e5, 1e5);
+  MagEllipsoidBatchCost batch(&points, 0.3, RobustKind::kCauchy, 3.0);
+  MagEllipsoidCompressedCost compressed(&points, 0.3, RobustKind::kCauchy, 3.0);
+  const auto blocks = Blocks(v, w, 40.0);
+  std::vector<const double*> ptr;
+  for (auto& b : blocks) ptr.push_back(b.data());
+  std::vector<double> eb(points.size()), ec(11);
+  ASSERT_TRUE(batch.Evaluate(ptr.data(), eb.data(), nullptr));
+  ASSERT_TRUE(compressed.Evaluate(ptr.data(), ec.data(), nullptr));
+  const double cost_b = Eigen::Map<const Eigen::VectorXd>(eb.data(), eb.size()).squaredNorm();
+  const double cost_c = Eigen::Map<const Eigen::VectorXd>(ec.data(), 11).squaredNorm();
+  EXPECT_GT(cost_b, 100 * 9 * 20);  // the outliers dominate: ~100 of them at 9 log(1e11) each
+  EXPECT_NEAR(cost_c, cost_b, 1e-12 * cost_b);
 }
 
 // With Hessian reuse the gradient stays exact (up to its part along H's null direction, which

@@ -21,9 +21,9 @@
 //                               problems)
 //   MagEllipsoidBatchCost       all samples in one residual block (N residuals) with the analytic
 //                               Jacobian and the robust loss applied per sample inside it
-//   MagEllipsoidCompressedCost  the same problem compressed to 11 residuals whose squared norm,
-//                               gradient and Gauss-Newton matrix equal the batch cost's (what
-//                               calib/ solves with; see its comment)
+//   MagEllipsoidCompressedCost  the same problem compressed to 11 residuals whose squared norm
+//                               and gradient equal the batch cost's, with the reweighted
+//                               Gauss-Newton matrix (what calib/ solves with; see its comment)
 // The batch forms exist for speed: one block instead of N removes Ceres' per-block overhead and
 // autodiff's dual numbers, and the compressed form removes Ceres' O(N) work per evaluation
 // (copies, validity checks, manifold products, J'J) so only the one fused pass over the samples
@@ -168,36 +168,84 @@ class MagEllipsoidSamples {
     }
   };
 
-  // One packet of samples starting at `base` (a multiple of kLanes): whitened, robustified
-  // residuals phi, plain distances r (units of raw) and with kJacobian the derivatives of phi in
-  // the 10 ambient parameters [V0 V1 V2 w00 w01 w02 w11 w12 w22 B].
+  // The geometry of one packet of samples starting at `base` (a multiple of kLanes): a = raw - V,
+  // y = W a, z = W y, rho = |y|, zeta = |z|, the plain distance r (units of raw) and d = 1 / (rho
+  // zeta). A reading exactly at the centre (zz = 0) has no direction: r = -B without a derivative
+  // (MagEllipsoidDistance); `centre` marks those lanes.
+  struct PacketGeometry {
+    Packet a0, a1, a2, y0, y1, y2, z0, z1, z2, rho, zeta, d, inv_zeta, r, centre;
+  };
+  EIGEN_ALWAYS_INLINE void Geometry(int base, const Params& p, PacketGeometry* s) const {
+    using namespace Eigen::internal;  // NOLINT: Eigen's packet primitives
+    const Packet* w = p.w;
+    s->a0 = psub(ploadu<Packet>(soa_.data() + base), p.v[0]);
+    s->a1 = psub(ploadu<Packet>(soa_.data() + padded_ + base), p.v[1]);
+    s->a2 = psub(ploadu<Packet>(soa_.data() + 2 * padded_ + base), p.v[2]);
+    s->y0 = padd(padd(pmul(w[0], s->a0), pmul(w[1], s->a1)), pmul(w[2], s->a2));
+    s->y1 = padd(padd(pmul(w[1], s->a0), pmul(w[3], s->a1)), pmul(w[4], s->a2));
+    s->y2 = padd(padd(pmul(w[2], s->a0), pmul(w[4], s->a1)), pmul(w[5], s->a2));
+    s->z0 = padd(padd(pmul(w[0], s->y0), pmul(w[1], s->y1)), pmul(w[2], s->y2));
+    s->z1 = padd(padd(pmul(w[1], s->y0), pmul(w[3], s->y1)), pmul(w[4], s->y2));
+    s->z2 = padd(padd(pmul(w[2], s->y0), pmul(w[4], s->y1)), pmul(w[5], s->y2));
+    const Packet zz = padd(padd(pmul(s->z0, s->z0), pmul(s->z1, s->z1)), pmul(s->z2, s->z2));
+    s->rho = psqrt(padd(padd(pmul(s->y0, s->y0), pmul(s->y1, s->y1)), pmul(s->y2, s->y2)));
+    const Packet zero = pzero(zz), one = pset1<Packet>(1.0), tiny = pset1<Packet>(1e-300);
+    s->centre = pcmp_le(zz, zero);
+    // One division serves both 1/zeta and 1/rho: d = 1 / (rho zeta).
+    s->zeta = psqrt(zz);
+    s->d = pdiv(one, pmax(pmul(s->rho, s->zeta), tiny));
+    s->inv_zeta = pmul(s->rho, s->d);
+    s->r = pselect(s->centre, pnegate(p.field),
+                   pmul(pmul(psub(s->rho, p.field), s->rho), s->inv_zeta));
+  }
+
+  // jac = g dr/dparams in the 10 ambient parameters [V0 V1 V2 w00 w01 w02 w11 w12 w22 B] (zero
+  // at the centre but for B).
+  EIGEN_ALWAYS_INLINE void Derivatives(const PacketGeometry& s, const Params& p, const Packet& g,
+                                       Packet* jac) const {
+    using namespace Eigen::internal;  // NOLINT: Eigen's packet primitives
+    const Packet* w = p.w;
+    const Packet zero = pzero(g), one = pset1<Packet>(1.0);
+    const Packet valid = pselect(s.centre, zero, one);
+    const Packet inv_rho = pmul(s.zeta, s.d);
+    // c_rho multiplies y.dy and c_zeta multiplies z.dz (see the derivation above).
+    const Packet c_rho =
+        pmul(valid, pmul(pmul(g, psub(padd(s.rho, s.rho), p.field)), pmul(s.inv_zeta, inv_rho)));
+    const Packet c_zeta = pmul(valid, pnegate(pmul(pmul(g, s.r), pmul(s.inv_zeta, s.inv_zeta))));
+    jac[9] = pselect(s.centre, pnegate(g), pnegate(pmul(pmul(g, s.rho), s.inv_zeta)));
+    const Packet wz0 = padd(padd(pmul(w[0], s.z0), pmul(w[1], s.z1)), pmul(w[2], s.z2));
+    const Packet wz1 = padd(padd(pmul(w[1], s.z0), pmul(w[3], s.z1)), pmul(w[4], s.z2));
+    const Packet wz2 = padd(padd(pmul(w[2], s.z0), pmul(w[4], s.z1)), pmul(w[5], s.z2));
+    const Packet v0 = padd(padd(pmul(w[0], wz0), pmul(w[1], wz1)), pmul(w[2], wz2));
+    const Packet v1 = padd(padd(pmul(w[1], wz0), pmul(w[3], wz1)), pmul(w[4], wz2));
+    const Packet v2 = padd(padd(pmul(w[2], wz0), pmul(w[4], wz1)), pmul(w[5], wz2));
+    jac[0] = pnegate(padd(pmul(c_rho, s.z0), pmul(c_zeta, v0)));
+    jac[1] = pnegate(padd(pmul(c_rho, s.z1), pmul(c_zeta, v1)));
+    jac[2] = pnegate(padd(pmul(c_rho, s.z2), pmul(c_zeta, v2)));
+    // c_rho * y and c_zeta * W z pair with a; c_zeta * z pairs with y.
+    const Packet p0 = padd(pmul(c_rho, s.y0), pmul(c_zeta, wz0));
+    const Packet p1 = padd(pmul(c_rho, s.y1), pmul(c_zeta, wz1));
+    const Packet p2 = padd(pmul(c_rho, s.y2), pmul(c_zeta, wz2));
+    const Packet q0 = pmul(c_zeta, s.z0), q1 = pmul(c_zeta, s.z1), q2 = pmul(c_zeta, s.z2);
+    jac[3] = padd(pmul(p0, s.a0), pmul(q0, s.y0));
+    jac[4] = padd(padd(pmul(p0, s.a1), pmul(p1, s.a0)), padd(pmul(q0, s.y1), pmul(q1, s.y0)));
+    jac[5] = padd(padd(pmul(p0, s.a2), pmul(p2, s.a0)), padd(pmul(q0, s.y2), pmul(q2, s.y0)));
+    jac[6] = padd(pmul(p1, s.a1), pmul(q1, s.y1));
+    jac[7] = padd(padd(pmul(p1, s.a2), pmul(p2, s.a1)), padd(pmul(q1, s.y2), pmul(q2, s.y1)));
+    jac[8] = padd(pmul(p2, s.a2), pmul(q2, s.y2));
+  }
+
+  // One packet: whitened, robustified residuals phi, plain distances r (units of raw) and with
+  // kJacobian the derivatives of phi in the 10 ambient parameters.
   template <bool kJacobian>
   EIGEN_ALWAYS_INLINE void EvaluatePacket(int base, const Params& p, Packet* phi, Packet* distance,
                                           Packet* jac) const {
     using namespace Eigen::internal;  // NOLINT: Eigen's packet primitives
-    const Packet* w = p.w;
-    const Packet a0 = psub(ploadu<Packet>(soa_.data() + base), p.v[0]);
-    const Packet a1 = psub(ploadu<Packet>(soa_.data() + padded_ + base), p.v[1]);
-    const Packet a2 = psub(ploadu<Packet>(soa_.data() + 2 * padded_ + base), p.v[2]);
-    const Packet y0 = padd(padd(pmul(w[0], a0), pmul(w[1], a1)), pmul(w[2], a2));
-    const Packet y1 = padd(padd(pmul(w[1], a0), pmul(w[3], a1)), pmul(w[4], a2));
-    const Packet y2 = padd(padd(pmul(w[2], a0), pmul(w[4], a1)), pmul(w[5], a2));
-    const Packet z0 = padd(padd(pmul(w[0], y0), pmul(w[1], y1)), pmul(w[2], y2));
-    const Packet z1 = padd(padd(pmul(w[1], y0), pmul(w[3], y1)), pmul(w[4], y2));
-    const Packet z2 = padd(padd(pmul(w[2], y0), pmul(w[4], y1)), pmul(w[5], y2));
-    const Packet zz = padd(padd(pmul(z0, z0), pmul(z1, z1)), pmul(z2, z2));
-    const Packet rho = psqrt(padd(padd(pmul(y0, y0), pmul(y1, y1)), pmul(y2, y2)));
-    const Packet zero = pzero(zz), one = pset1<Packet>(1.0), tiny = pset1<Packet>(1e-300);
-    // A reading exactly at the centre (zz = 0) has no direction: r = -B without a derivative
-    // (MagEllipsoidDistance).
-    const Packet centre = pcmp_le(zz, zero);
-    // One division serves both 1/zeta and 1/rho: d = 1 / (rho zeta).
-    const Packet zeta = psqrt(zz);
-    const Packet d = pdiv(one, pmax(pmul(rho, zeta), tiny));
-    const Packet inv_zeta = pmul(rho, d);
-    const Packet r = pselect(centre, pnegate(p.field), pmul(pmul(psub(rho, p.field), rho), inv_zeta));
-    *distance = r;
-    const Packet x = pmul(r, p.inv_sigma);
+    PacketGeometry s;
+    Geometry(base, p, &s);
+    *distance = s.r;
+    const Packet x = pmul(s.r, p.inv_sigma);
+    const Packet zero = pzero(x), one = pset1<Packet>(1.0), tiny = pset1<Packet>(1e-300);
     Packet dphi = one;
     *phi = x;
     switch (p.kind) {
@@ -230,44 +278,65 @@ class MagEllipsoidSamples {
       }
     }
     if (!kJacobian) return;
-    const Packet g = pmul(dphi, p.inv_sigma);  // d phi / d r
-    const Packet valid = pselect(centre, zero, one);
-    const Packet inv_rho = pmul(zeta, d);
-    // c_rho multiplies y.dy and c_zeta multiplies z.dz (see the derivation above).
-    const Packet c_rho =
-        pmul(valid, pmul(pmul(g, psub(padd(rho, rho), p.field)), pmul(inv_zeta, inv_rho)));
-    const Packet c_zeta = pmul(valid, pnegate(pmul(pmul(g, r), pmul(inv_zeta, inv_zeta))));
-    jac[9] = pselect(centre, pnegate(g), pnegate(pmul(pmul(g, rho), inv_zeta)));
-    const Packet wz0 = padd(padd(pmul(w[0], z0), pmul(w[1], z1)), pmul(w[2], z2));
-    const Packet wz1 = padd(padd(pmul(w[1], z0), pmul(w[3], z1)), pmul(w[4], z2));
-    const Packet wz2 = padd(padd(pmul(w[2], z0), pmul(w[4], z1)), pmul(w[5], z2));
-    const Packet v0 = padd(padd(pmul(w[0], wz0), pmul(w[1], wz1)), pmul(w[2], wz2));
-    const Packet v1 = padd(padd(pmul(w[1], wz0), pmul(w[3], wz1)), pmul(w[4], wz2));
-    const Packet v2 = padd(padd(pmul(w[2], wz0), pmul(w[4], wz1)), pmul(w[5], wz2));
-    jac[0] = pnegate(padd(pmul(c_rho, z0), pmul(c_zeta, v0)));
-    jac[1] = pnegate(padd(pmul(c_rho, z1), pmul(c_zeta, v1)));
-    jac[2] = pnegate(padd(pmul(c_rho, z2), pmul(c_zeta, v2)));
-    // c_rho * y and c_zeta * W z pair with a; c_zeta * z pairs with y.
-    const Packet p0 = padd(pmul(c_rho, y0), pmul(c_zeta, wz0));
-    const Packet p1 = padd(pmul(c_rho, y1), pmul(c_zeta, wz1));
-    const Packet p2 = padd(pmul(c_rho, y2), pmul(c_zeta, wz2));
-    const Packet q0 = pmul(c_zeta, z0), q1 = pmul(c_zeta, z1), q2 = pmul(c_zeta, z2);
-    jac[3] = padd(pmul(p0, a0), pmul(q0, y0));
-    jac[4] = padd(padd(pmul(p0, a1), pmul(p1, a0)), padd(pmul(q0, y1), pmul(q1, y0)));
-    jac[5] = padd(padd(pmul(p0, a2), pmul(p2, a0)), padd(pmul(q0, y2), pmul(q2, y0)));
-    jac[6] = padd(pmul(p1, a1), pmul(q1, y1));
-    jac[7] = padd(padd(pmul(p1, a2), pmul(p2, a1)), padd(pmul(q1, y2), pmul(q2, y1)));
-    jac[8] = padd(pmul(p2, a2), pmul(q2, y2));
+    Derivatives(s, p, pmul(dphi, p.inv_sigma), jac);  // d phi / d r times dr / dparams
+  }
+
+  // One packet in the weighted form the compressed cost accumulates (no square root of the loss,
+  // no logarithm): the whitened residual x = r / sigma, the plain distance r, the loss term rho(x^2)
+  // as an additive part `add` (none, Huber) or a factor `factor` whose logarithm times c^2 is the
+  // term (Cauchy: 1 + x^2 / c^2; 1 for the others), and with kJacobian dx/dparams, the gradient
+  // weight omega = rho'(s) (s = x^2: d rho / dparams = 2 omega x dx/dparams) and the curvature
+  // weight omega_h = rho'(s) + 2 s rho''(s) where that is positive, else rho'(s) (Ceres' own
+  // robust correction for a scalar residual: the Gauss-Newton matrix is exact in the loss).
+  template <bool kJacobian>
+  EIGEN_ALWAYS_INLINE void EvaluateWeighted(int base, const Params& p, Packet* x, Packet* distance,
+                                            Packet* add, Packet* factor, Packet* omega,
+                                            Packet* omega_h, Packet* jac) const {
+    using namespace Eigen::internal;  // NOLINT: Eigen's packet primitives
+    PacketGeometry s;
+    Geometry(base, p, &s);
+    *distance = s.r;
+    *x = pmul(s.r, p.inv_sigma);
+    const Packet one = pset1<Packet>(1.0);
+    const Packet x2 = pmul(*x, *x);
+    *factor = one;
+    *add = x2;
+    *omega = one;
+    *omega_h = one;
+    switch (p.kind) {
+      case RobustKind::kNone:
+        break;
+      case RobustKind::kHuber: {
+        // Outside, rho' + 2 s rho'' = 0: the curvature weight is rho'.
+        const Packet ax = pabs(*x);
+        const Packet inside = pcmp_le(ax, p.c);
+        *add = pselect(inside, x2, psub(pmul(p.two_c, ax), p.c2));
+        if (kJacobian) *omega = *omega_h = pselect(inside, one, pdiv(p.c, pmax(ax, p.c)));
+        break;
+      }
+      case RobustKind::kCauchy: {
+        // rho' = 1 / (1 + q), rho' + 2 s rho'' = (1 - q) / (1 + q)^2 with q = s / c^2.
+        const Packet q = pmul(x2, p.inv_c2);
+        *add = pzero(x2);
+        *factor = padd(one, q);
+        if (kJacobian) {
+          *omega = pdiv(one, *factor);
+          *omega_h = pselect(pcmp_lt(q, one), pmul(psub(one, q), pmul(*omega, *omega)), *omega);
+        }
+        break;
+      }
+    }
+    if (kJacobian) Derivatives(s, p, p.inv_sigma, jac);
   }
 
   // Unwhitened, plain residuals r (the orthogonal distances, units of raw) of every sample.
   void Distances(const double* v, const double* wu, double field, double* out) const {
     const Params p(v, wu, field, 1.0, RobustKind::kNone, 1.0);
-    Packet phi, dist;
+    PacketGeometry s;
     alignas(64) double lanes[kLanes];
     for (int base = 0; base < n_; base += kLanes) {
-      EvaluatePacket<false>(base, p, &phi, &dist, nullptr);
-      Eigen::internal::pstoreu(lanes, dist);
+      Geometry(base, p, &s);
+      Eigen::internal::pstoreu(lanes, s.r);
       const int m = std::min(kLanes, n_ - base);
       for (int i = 0; i < m; ++i) out[base + i] = lanes[i];
     }
@@ -352,18 +421,27 @@ class MagEllipsoidBatchCost : public ceres::CostFunction {
   const double scale_;
 };
 
-// The batch problem compressed to 11 residuals. With the N whitened residuals e and their
-// ambient Jacobian J (N x 10), one pass accumulates H = J'J, g = J'e and |e|^2; with
+// The batch problem compressed to 11 residuals. With the N whitened residuals x_i, their
+// ambient Jacobian rows j_i = dx_i/dparams (N x 10) and the loss rho, one pass accumulates
+//
+//   |e|^2 = sum rho(x_i^2),   g = sum omega_i x_i j_i,   H = sum omega_h,i j_i j_i',
+//
+// with the loss weight omega = rho'(s) and the curvature weight omega_h = rho'(s) + 2 s rho''(s)
+// where positive, else rho'(s) (s = x^2; both 1 without a loss). g is exactly the batch cost's
+// J'e (the robustified residual phi_i = sign(x_i) sqrt(rho(x_i^2)) has phi_i phi_i' = omega_i x_i),
+// and H is the Gauss-Newton matrix with Ceres' robust correction (without a loss: J'J). With
 // H = R'R (the symmetric square root on the range of H) it returns
 //
 //   e' = [R^-T g ; sqrt(|e|^2 - |R^-T g|^2)],   J' = [R ; 0].
 //
-// Then |e'|^2 = |e|^2, J''J' = J'J and J''e' = J'e: the cost, its gradient, the Gauss-Newton
-// matrix and the trust-region model cost |e + J d|^2 = |e' + J' d|^2 are exactly those of the
-// batch cost, so Ceres takes the same Levenberg-Marquardt steps, and ceres::Covariance gives the
-// same covariance, from an 11-row problem. J' is the Gauss-Newton factor, not the derivative of
+// Then |e'|^2 = |e|^2, J''J' = H and J''e' = g: Ceres sees the batch cost's value and gradient,
+// so the minimiser is the same, and the Gauss-Newton matrix H; without a loss the
+// Levenberg-Marquardt steps and ceres::Covariance are exactly the batch problem's. (For a robust
+// loss the weighted H needs neither the square root nor the logarithm per sample that phi's own
+// J'J = sum phi_i'^2 j_i j_i' takes; the Cauchy cost sums c^2 log(1 + x^2 / c^2) as c^2 times the
+// logarithm of the product of the factors.) J' is the Gauss-Newton factor, not the derivative of
 // e' (R and g move with the parameters), so a numeric Jacobian check does not apply to it; the
-// tests compare cost, gradient and J'J with the batch cost instead. Evaluations without a
+// tests compare cost, gradient and H with their definitions instead. Evaluations without a
 // Jacobian (Ceres' trust-region candidates, where only the cost is used) skip the Jacobian pass
 // and return e' = [|e|, 0, ..., 0], the same norm.
 //
@@ -430,11 +508,18 @@ class MagEllipsoidCompressedCost : public ceres::CostFunction {
                       (jacobians[0] != nullptr || jacobians[1] != nullptr || jacobians[2] != nullptr);
     const MagEllipsoidSamples::Params p(parameters[0], parameters[1], parameters[2][0],
                                         inv_sigma_, kind_, scale_);
-    Packet phi, dist, jac[10];
-    // Packet accumulators: |e|^2, g = J'e (10) and the lower triangle of H = J'J (55).
-    Packet acc_ee = pset1<Packet>(0.0), acc_g[10], acc_h[55];
-    for (auto& a : acc_g) a = acc_ee;
-    for (auto& a : acc_h) a = acc_ee;
+    Packet x, dist, add, factor, omega, omega_h, jac[10];
+    // Packet accumulators: the additive loss terms, the product of the Cauchy factors (kept as
+    // mantissa and exponent so it cannot overflow), g = J'e (10) and the lower triangle of
+    // H = J'J (55).
+    const Packet zero = pset1<Packet>(0.0), one = pset1<Packet>(1.0);
+    // A factor above 2^120 (a sample beyond 1e18 loss scales) counts as 2^120: eight factors
+    // multiply into the mantissa between renormalisations, and the cost of such a sample is
+    // constant anyway.
+    const Packet factor_cap = pset1<Packet>(std::ldexp(1.0, 120));
+    Packet acc_add = zero, acc_prod = one, acc_exp = zero, acc_g[10], acc_h[55];
+    for (auto& a : acc_g) a = zero;
+    for (auto& a : acc_h) a = zero;
     alignas(64) double lanes[kLanes];
     if (want) snapshot_.distances.resize(static_cast<size_t>(n));
     // The last packet may hold padding (copies of the last sample): its lanes are masked out.
@@ -445,39 +530,67 @@ class MagEllipsoidCompressedCost : public ceres::CostFunction {
     // |R^-T g|^2 <= |e|^2 holds with the previous factor too.
     const bool reuse = want && reuse_decrement_ > 0 && have_factor_ && !reused_ &&
                        last_decrement_ <= reuse_decrement_ && last_ee_ >= 100.0;
-    for (int base = 0; base < n; base += kLanes) {
+    int packets = 0;
+    for (int base = 0; base < n; base += kLanes, ++packets) {
       const bool last = base + kLanes >= samples_.padded_size();
+      if ((packets & 7) == 7) {
+        Packet e;
+        acc_prod = pfrexp(acc_prod, e);
+        acc_exp = padd(acc_exp, e);
+      }
       if (!want) {
-        samples_.EvaluatePacket<false>(base, p, &phi, &dist, nullptr);
-        if (last) phi = pmul(phi, last_mask);
-        acc_ee = padd(acc_ee, pmul(phi, phi));
+        samples_.EvaluateWeighted<false>(base, p, &x, &dist, &add, &factor, &omega, &omega_h,
+                                         nullptr);
+        if (last) {
+          add = pmul(add, last_mask);
+          factor = pselect(pcmp_eq(last_mask, zero), one, factor);
+        }
+        acc_add = padd(acc_add, add);
+        acc_prod = pmul(acc_prod, pmin(factor, factor_cap));
         continue;
       }
-      samples_.EvaluatePacket<true>(base, p, &phi, &dist, jac);
+      samples_.EvaluateWeighted<true>(base, p, &x, &dist, &add, &factor, &omega, &omega_h, jac);
       pstoreu(lanes, dist);
       const int m = std::min(kLanes, n - base);
       for (int i = 0; i < m; ++i) snapshot_.distances[static_cast<size_t>(base + i)] = lanes[i];
       if (last) {
-        phi = pmul(phi, last_mask);
-        for (auto& j : jac) j = pmul(j, last_mask);
+        add = pmul(add, last_mask);
+        factor = pselect(pcmp_eq(last_mask, zero), one, factor);
+        omega = pmul(omega, last_mask);
+        omega_h = pmul(omega_h, last_mask);
       }
-      acc_ee = padd(acc_ee, pmul(phi, phi));
+      acc_add = padd(acc_add, add);
+      acc_prod = pmul(acc_prod, pmin(factor, factor_cap));
+      // g += omega x dx, H += omega_h dx dx'.
+      const Packet gx = pmul(omega, x);
       if (reuse) {
 #pragma GCC unroll 10
-        for (int k = 0; k < 10; ++k) acc_g[k] = padd(acc_g[k], pmul(jac[k], phi));
+        for (int k = 0; k < 10; ++k) acc_g[k] = padd(acc_g[k], pmul(jac[k], gx));
         continue;
       }
+      Packet wj[10];
+#pragma GCC unroll 10
+      for (int k = 0; k < 10; ++k) wj[k] = pmul(omega_h, jac[k]);
       // Fully unrolled so the accumulators' indices are constants (about 3x fewer instructions).
 #pragma GCC unroll 10
       for (int k = 0; k < 10; ++k) {
-        acc_g[k] = padd(acc_g[k], pmul(jac[k], phi));
+        acc_g[k] = padd(acc_g[k], pmul(jac[k], gx));
 #pragma GCC unroll 10
         for (int l = 0; l <= k; ++l) {
-          acc_h[k * (k + 1) / 2 + l] = padd(acc_h[k * (k + 1) / 2 + l], pmul(jac[k], jac[l]));
+          acc_h[k * (k + 1) / 2 + l] = padd(acc_h[k * (k + 1) / 2 + l], pmul(wj[k], jac[l]));
         }
       }
     }
-    const double ee = predux(acc_ee);
+    double ee = predux(acc_add);
+    if (kind_ == RobustKind::kCauchy) {
+      // rho = c^2 log(1 + x^2 / c^2), summed as c^2 log of the product.
+      alignas(64) double mant[kLanes], expo[kLanes];
+      pstoreu(mant, acc_prod);
+      pstoreu(expo, acc_exp);
+      double log_sum = 0;
+      for (int i = 0; i < kLanes; ++i) log_sum += std::log(mant[i]) + expo[i] * 0.6931471805599453;
+      ee += scale_ * scale_ * log_sum;
+    }
     Eigen::Matrix<double, 10, 10> h;
     Eigen::Matrix<double, 10, 1> g;
     if (want) {
@@ -504,18 +617,39 @@ class MagEllipsoidCompressedCost : public ceres::CostFunction {
     if (!reuse) {
       // h = r' r and top = factor_ g, with factor_ = r^-T on the range of h. h is singular: the
       // residual does not change under W -> s W, B -> s B (a direction the det W = 1 manifold
-      // removes), so the factor is the symmetric square root with that null space dropped.
-      Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 10, 10>> eig(h);
-      const Eigen::Matrix<double, 10, 1> lambda = eig.eigenvalues().cwiseMax(0.0);
-      const double floor = 1e-10 * lambda.maxCoeff();
-      Eigen::Matrix<double, 10, 1> sqrt_l, inv_sqrt;
-      for (int k = 0; k < 10; ++k) {
-        const bool kept = lambda(k) > floor;
-        sqrt_l(k) = kept ? std::sqrt(lambda(k)) : 0.0;
-        inv_sqrt(k) = kept ? 1.0 / sqrt_l(k) : 0.0;
+      // removes), the null vector n = [0 0 0 w B]. The Cholesky factor of h + alpha n n', alpha
+      // 1e-10 of h's scale, serves as r (it changes the tangent-space matrix by 1e-10 relative;
+      // g is orthogonal to n, so top is unaffected). Data that leave another direction
+      // undetermined make that not positive definite: then r is the symmetric square root of h
+      // with its null space dropped.
+      Eigen::Matrix<double, 10, 1> n_scale;
+      n_scale << 0, 0, 0, parameters[1][0], parameters[1][1], parameters[1][2], parameters[1][3],
+          parameters[1][4], parameters[1][5], parameters[2][0];
+      const double alpha = 1e-10 * h.trace() / std::max(n_scale.squaredNorm(), 1e-300);
+      const Eigen::LLT<Eigen::Matrix<double, 10, 10>> llt(h + alpha * n_scale * n_scale.transpose());
+      bool chol = llt.info() == Eigen::Success;
+      if (chol) {
+        const auto& l = llt.matrixLLT();
+        const double min_pivot = l.diagonal().minCoeff(), max_pivot = l.diagonal().maxCoeff();
+        chol = min_pivot > 1e-7 * max_pivot;  // pivot ratio squared: condition below ~1e14
       }
-      r_ = sqrt_l.asDiagonal() * eig.eigenvectors().transpose();
-      factor_ = inv_sqrt.asDiagonal() * eig.eigenvectors().transpose();
+      if (chol) {
+        r_ = llt.matrixU();
+        factor_.setIdentity();
+        llt.matrixL().solveInPlace(factor_);
+      } else {
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 10, 10>> eig(h);
+        const Eigen::Matrix<double, 10, 1> lambda = eig.eigenvalues().cwiseMax(0.0);
+        const double floor = 1e-10 * lambda.maxCoeff();
+        Eigen::Matrix<double, 10, 1> sqrt_l, inv_sqrt;
+        for (int k = 0; k < 10; ++k) {
+          const bool kept = lambda(k) > floor;
+          sqrt_l(k) = kept ? std::sqrt(lambda(k)) : 0.0;
+          inv_sqrt(k) = kept ? 1.0 / sqrt_l(k) : 0.0;
+        }
+        r_ = sqrt_l.asDiagonal() * eig.eigenvectors().transpose();
+        factor_ = inv_sqrt.asDiagonal() * eig.eigenvectors().transpose();
+      }
       have_factor_ = r_.allFinite() && factor_.allFinite();
       last_ee_ = ee;
     }
