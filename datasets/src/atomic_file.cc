@@ -10,7 +10,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <mutex>
+#include <set>
 #include <sstream>
+#include <tuple>
 
 namespace trimlab {
 namespace {
@@ -38,7 +41,30 @@ std::string ResolveOutput(const std::string& path) {
   return path;
 }
 
+// The captures this process has read, as device, inode and inode change time (an inode freed by
+// a deleted file and reused for a new one does not match).
+using FileKey = std::tuple<dev_t, ino_t, long long, long long>;
+FileKey KeyOf(const struct stat& st) {
+  return FileKey(st.st_dev, st.st_ino, static_cast<long long>(st.st_ctim.tv_sec),
+                 static_cast<long long>(st.st_ctim.tv_nsec));
+}
+std::mutex& InputsMutex() {
+  static std::mutex m;
+  return m;
+}
+std::set<FileKey>& Inputs() {
+  static std::set<FileKey> inputs;
+  return inputs;
+}
+
 }  // namespace
+
+void RegisterInputCapture(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0) return;
+  std::lock_guard<std::mutex> lock(InputsMutex());
+  Inputs().insert(KeyOf(st));
+}
 
 Status CheckWritable(const std::string& path_in) {
   if (path_in.empty()) return Status::InvalidInput("output path is empty");
@@ -53,12 +79,22 @@ Status CheckWritable(const std::string& path_in) {
                                   ": is a device, FIFO or socket, not a regular file; refusing to "
                                   "replace it");
     }
+    {
+      std::lock_guard<std::mutex> lock(InputsMutex());
+      if (Inputs().count(KeyOf(st)) > 0) {
+        return Status::InvalidInput(path_in +
+                                    ": is an input capture of this run; refusing to overwrite it");
+      }
+    }
+    if ((st.st_mode & (S_IWUSR | S_IWGRP | S_IWOTH)) == 0) {
+      return Status::InvalidInput(path_in + ": is read-only; refusing to replace it");
+    }
   }
   const std::string dir = DirectoryOf(path);
   if (stat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
     return Status::InvalidInput(path + ": directory '" + dir + "' does not exist");
   }
-  if (access(dir.c_str(), W_OK) != 0) {
+  if (access(dir.c_str(), W_OK) != 0 || (st.st_mode & (S_IWUSR | S_IWGRP | S_IWOTH)) == 0) {
     return Status::InvalidInput(path + ": directory '" + dir + "' is not writable");
   }
   return Status::Ok();

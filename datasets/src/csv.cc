@@ -301,6 +301,7 @@ Status ParseCaptureCsv(const std::string& text, const std::string& name,
 
 Status ReadCaptureCsv(const std::string& path, const CsvReadOptions& options, Capture* capture) {
   TRIMLAB_RETURN_IF_ERROR(CheckRegularInputFile(path));
+  RegisterInputCapture(path);
   std::unique_ptr<FILE, int (*)(FILE*)> file(std::fopen(path.c_str(), "rb"), &std::fclose);
   if (!file) {
     return Status::InvalidInput(path + ": cannot open (" + std::strerror(errno) + ")");

@@ -7,6 +7,8 @@
 #include <map>
 #include <vector>
 
+#include "trimlab/datasets/atomic_file.h"
+
 namespace trimlab {
 namespace {
 
@@ -81,6 +83,7 @@ Status ReadCaptureHdf5(const std::string& path, Capture* capture) {
   }
   Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) return Status::InvalidInput(path + ": cannot open HDF5 file");
+  RegisterInputCapture(path);
 
   std::vector<std::string> names;
   H5Literate(file.get(), H5_INDEX_NAME, H5_ITER_NATIVE, nullptr, CollectName, &names);

@@ -8,6 +8,9 @@
 #include <fstream>
 #include <random>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include "trimlab/datasets/atomic_file.h"
 
 namespace trimlab {
@@ -182,6 +185,50 @@ TEST(AtomicFile, FailedWriteLeavesExistingFileUntouched) {
   ASSERT_TRUE(ReadFileToString(path, &content).ok());
   EXPECT_EQ(content, "second");
   std::remove(path.c_str());
+}
+
+// A capture this process read is never replaced by an output (an output path mistyped as the
+// input), nor is a read-only file or a file in a directory without write bits, even for root.
+TEST(AtomicFile, RefusesToReplaceAnInputCaptureOrAReadOnlyFile) {
+  const std::string dir = std::string(TRIMLAB_BINARY_DIR);
+  const std::string capture = dir + "/atomic_input_capture.csv";
+  const std::string text = "t,mx,my,mz\n0,1,2,3\n0.01,1,2,3\n";
+  ASSERT_TRUE(WriteFileAtomically(capture, text).ok());
+  const std::string other = dir + "/atomic_other.txt";
+  ASSERT_TRUE(WriteFileAtomically(other, "x").ok());
+  Capture cap;
+  ASSERT_TRUE(ReadCaptureCsv(capture, CsvReadOptions(), &cap).ok());
+  const Status s = WriteFileAtomically(capture, "<html>report</html>");
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("input capture"), std::string::npos) << s.message();
+  // Also through a symbolic link to it, and as part of a multi-file write.
+  const std::string link = dir + "/atomic_input_link.csv";
+  std::remove(link.c_str());
+  ASSERT_EQ(symlink(capture.c_str(), link.c_str()), 0);
+  EXPECT_FALSE(WriteFileAtomically(link, "y").ok());
+  EXPECT_FALSE(WriteFilesAtomically({{other, "z"}, {capture, "y"}}).ok());
+  std::string content;
+  ASSERT_TRUE(ReadFileToString(capture, &content).ok());
+  EXPECT_EQ(content, text);
+  ASSERT_TRUE(ReadFileToString(other, &content).ok());
+  EXPECT_EQ(content, "x");  // all or nothing
+
+  const std::string locked = dir + "/atomic_read_only.txt";
+  ASSERT_TRUE(WriteFileAtomically(locked, "keep").ok());
+  ASSERT_EQ(chmod(locked.c_str(), 0444), 0);
+  const Status r = WriteFileAtomically(locked, "lost");
+  EXPECT_FALSE(r.ok());
+  EXPECT_NE(r.message().find("read-only"), std::string::npos) << r.message();
+  ASSERT_TRUE(ReadFileToString(locked, &content).ok());
+  EXPECT_EQ(content, "keep");
+  const std::string locked_dir = dir + "/atomic_read_only_dir";
+  mkdir(locked_dir.c_str(), 0755);
+  ASSERT_EQ(chmod(locked_dir.c_str(), 0555), 0);
+  EXPECT_FALSE(WriteFileAtomically(locked_dir + "/new.txt", "no").ok());
+  chmod(locked_dir.c_str(), 0755);
+  rmdir(locked_dir.c_str());
+  chmod(locked.c_str(), 0644);
+  for (const auto& p : {capture, other, link, locked}) std::remove(p.c_str());
 }
 
 }  // namespace

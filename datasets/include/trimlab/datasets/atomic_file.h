@@ -25,8 +25,16 @@ struct OutputFile {
 Status WriteFilesAtomically(const std::vector<OutputFile>& files);
 
 // Checks up front that `path` could be written (its directory exists and is writable, and the
-// path is not a directory), so a job can refuse before doing expensive work.
+// path is not a directory), so a job can refuse before doing expensive work. Also refused: an
+// existing target that nobody may write (no write permission bit: a file protected with
+// chmod a-w stays protected even for root), a directory without write bits, and any capture this
+// process has read (RegisterInputCapture: recordings are irreplaceable, and an output path
+// mistyped as the input must not destroy it).
 Status CheckWritable(const std::string& path);
+
+// Marks `path` (the file it names, links followed) as a capture read by this process, which no
+// output may replace. The capture readers call it.
+void RegisterInputCapture(const std::string& path);
 
 // Reads a whole regular file of at most `max_bytes`; a missing, unreadable, non-regular (FIFO,
 // device) or larger file is kInvalidInput naming it.
