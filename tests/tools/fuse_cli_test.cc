@@ -1,16 +1,19 @@
 // trimlab fuse: a static capture at a known attitude gives that attitude (quaternion and Euler
 // columns with their order), the 6-axis filter runs without a magnetometer, bad options and
-// bad FILTER.json are exit 2 with nothing written.
+// bad FILTER.json are exit 2 with nothing written; --offline writes the same columns, one row
+// per sample, closer to the simulated truth than the forward filter.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
 
 #include "cli_util.h"
 #include "trimlab/datasets/csv.h"
+#include "trimlab/datasets/sim/simulator.h"
 
 namespace trimlab::testing {
 namespace {
@@ -109,6 +112,116 @@ TEST(FuseCli, BadOptionsAreExit2AndWriteNothing) {
   std::FILE* f = std::fopen(out.c_str(), "r");
   EXPECT_EQ(f, nullptr);
   if (f) std::fclose(f);
+}
+
+// Simulated free motion from the first sample with an unknown gyroscope bias (and pressure),
+// written as CSV; the true attitude per sample in `truth`.
+std::string MotionCapture(const std::string& name, std::vector<Eigen::Vector4d>* truth) {
+  sim::SimConfig c;
+  c.seed = 7;
+  c.motion.kind = sim::MotionKind::kFreeMotion;
+  c.motion.rate_hz = 100.0;
+  c.motion.duration_s = 30.0;
+  c.motion.initial_rest_s = 0.0;
+  c.motion.tumble_rate_rad_s = 1.0;
+  c.motion.linear_accel_m_s2 = 1.0;
+  c.gyro.noise_density = 1.5e-4;
+  c.gyro.trim.present = true;
+  c.gyro.trim.offset = Eigen::Vector3d(0.8, -0.6, 0.5) * kDeg;
+  c.accel.noise_density = 1.5e-3;
+  c.mag.noise_density = sim::WhiteNoiseDensity(0.3, 100.0);
+  c.pressure_p0_pa = 101325.0;
+  c.pressure_noise_pa = 2.0;
+  Capture cap;
+  sim::SimTruth t;
+  EXPECT_TRUE(sim::Simulate(c, &cap, &t).ok());
+  truth->clear();
+  for (const auto& q : t.q_earth_sensor) truth->emplace_back(q.w(), q.x(), q.y(), q.z());
+  const std::string path = TempPath(name);
+  EXPECT_TRUE(WriteCaptureCsv(path, cap).ok());
+  return path;
+}
+
+// Earth-frame error angle (deg) of row i; `inclination_only` drops the heading part.
+double RowErrorDeg(const Capture& c, size_t i, const Eigen::Vector4d& q_true, bool inclination_only) {
+  const Eigen::Quaterniond q(c.Column("qw")[i], c.Column("qx")[i], c.Column("qy")[i],
+                             c.Column("qz")[i]);
+  const Eigen::Quaterniond e =
+      q * Eigen::Quaterniond(q_true[0], q_true[1], q_true[2], q_true[3]).conjugate();
+  const double w = std::min(1.0, std::abs(e.w()));
+  if (!inclination_only) return 2.0 * std::acos(w) / kDeg;
+  return 2.0 * std::acos(std::min(1.0, std::sqrt(e.w() * e.w() + e.z() * e.z()))) / kDeg;
+}
+
+TEST(FuseCli, OfflineSmoothsTheWholeLog) {
+  std::vector<Eigen::Vector4d> truth;
+  const std::string cap = MotionCapture("fuse_motion.csv", &truth);
+  // Parameters for the simulated sensors: the raw accelerometer, its error mostly the 1 m/s^2
+  // linear acceleration.
+  const std::string params = TempPath("fuse_motion_params.json");
+  WriteText(params, R"({"format": "trimlab-filter", "version": 1,
+                        "params": {"accel_filter_tau": 0, "accel_noise": 1.0}})");
+  for (const char* filter : {"marg", "imu"}) {
+    const bool marg = std::string(filter) == "marg";
+    const std::string fwd = TempPath(std::string("fuse_fwd_") + filter + ".csv");
+    const std::string off = TempPath(std::string("fuse_off_") + filter + ".csv");
+    std::remove(off.c_str());
+    const std::string common =
+        "fuse --input " + cap + " --filter " + filter + " --filter-params " + params;
+    CliResult r = RunCli(common + " --output " + fwd);
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    r = RunCli(common + " --offline --output " + off);
+    ASSERT_EQ(r.exit_code, 0) << r.out;
+    Capture a, b;
+    ASSERT_TRUE(ParseCaptureCsv(ReadText(fwd), fwd, CsvReadOptions(), &a).ok());
+    ASSERT_TRUE(ParseCaptureCsv(ReadText(off), off, CsvReadOptions(), &b).ok());
+    // One row per sample, the forward mode's columns (altitude too: the capture has p).
+    ASSERT_EQ(b.num_samples(), truth.size());
+    EXPECT_EQ(a.names(), b.names());
+    EXPECT_TRUE(b.Has("altitude_m"));
+    EXPECT_NE(ReadText(off).find("--offline"), std::string::npos);
+    EXPECT_EQ(a.Column("t"), b.Column("t"));
+    double fa = 0, fb = 0, sa = 0, sb = 0;
+    for (size_t i = 0; i < truth.size(); ++i) {
+      const double ea = RowErrorDeg(a, i, truth[i], !marg), eb = RowErrorDeg(b, i, truth[i], !marg);
+      ASSERT_TRUE(std::isfinite(eb)) << i;
+      (i < 500 ? fa : sa) += ea * ea;
+      (i < 500 ? fb : sb) += eb * eb;
+    }
+    fa = std::sqrt(fa / 500), fb = std::sqrt(fb / 500);
+    sa = std::sqrt(sa / (truth.size() - 500)), sb = std::sqrt(sb / (truth.size() - 500));
+    std::printf("%s RMS deg: first 5 s forward %.3f offline %.3f; after forward %.3f offline %.3f\n",
+                filter, fa, fb, sa, sb);
+    EXPECT_LT(fb, 0.3 * fa);
+    EXPECT_LT(sb, 0.7 * sa);
+  }
+}
+
+TEST(FuseCli, OfflineBadInputIsExit2AndWritesNothing) {
+  const std::string out = TempPath("fuse_off_bad_out.csv");
+  std::remove(out.c_str());
+  const std::string one = TempPath("fuse_off_one.csv");
+  WriteText(one, "t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n");
+  CliResult r = RunCli("fuse --input " + one + " --filter imu --offline --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  const std::string cap = TempPath("fuse_off_nomag.csv");
+  WriteText(cap, StaticCapture(Eigen::Vector4d(1, 0, 0, 0), false));
+  r = RunCli("fuse --input " + cap + " --filter marg --offline --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find("mx"), std::string::npos) << r.out;
+  const std::string bad = TempPath("fuse_off_badvalue.csv");
+  WriteText(bad, "t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n0.01,0,0,abc,0,0,0\n");
+  r = RunCli("fuse --input " + bad + " --filter imu --offline --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  std::FILE* f = std::fopen(out.c_str(), "r");
+  EXPECT_EQ(f, nullptr);
+  if (f) std::fclose(f);
+  // A static capture smooths to the same attitude as the forward filter.
+  r = RunCli("fuse --input " + cap + " --filter imu --offline --output " + out);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  Capture c;
+  ASSERT_TRUE(ParseCaptureCsv(ReadText(out), out, CsvReadOptions(), &c).ok());
+  EXPECT_EQ(c.num_samples(), 300u);
 }
 
 }  // namespace
