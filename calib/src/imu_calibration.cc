@@ -899,8 +899,8 @@ nlohmann::json AccelerometerSection(const ImuCalibrationResult& r,
   j["model"] = r.fixture == ImuFixture::kNone
                    ? "a = Ta*Ka*(raw - offset(temp)); matrix = Ta*Ka, Ta upper unit-triangular"
                    : "a = R_fixture_body*Ta*Ka*(raw - offset(temp)); matrix = R_fixture_body*Ta*Ka";
-  j["raw_unit"] = r.accel_counts ? "counts" : "m/s^2";
-  j["unit"] = "m/s^2";
+  j[kRawUnitKey] = r.accel_counts ? "counts" : "m/s^2";
+  j[kCalibratedUnitKey] = "m/s^2";
   j["parameters"] = ParamsJson(r.accel_params);
   if (!r.fixture_params.empty()) j["fixture_rotation"] = ParamsJson(r.fixture_params);
   j["fit"] = {{"method", MethodName(r.fixture)},
@@ -920,8 +920,8 @@ nlohmann::json GyroscopeSection(const ImuCalibrationResult& r, const ImuCalibrat
   j["model"] = r.fixture == ImuFixture::kNone
                    ? "w = Tg*Kg*(raw - offset(temp)); matrix = Tg*Kg, in the accelerometer frame"
                    : "w = R_fixture_body*Tg*Kg*(raw - offset(temp)); matrix = R_fixture_body*Tg*Kg";
-  j["raw_unit"] = r.gyro_counts ? "counts" : "rad/s";
-  j["unit"] = "rad/s";
+  j[kRawUnitKey] = r.gyro_counts ? "counts" : "rad/s";
+  j[kCalibratedUnitKey] = "rad/s";
   j["parameters"] = ParamsJson(r.gyro_params);
   j["fit"] = {{"method", MethodName(r.fixture)},
               {"motions", r.segments.size()},

@@ -489,8 +489,8 @@ nlohmann::json MagTrimSection(const MagResult& r) {
   j["matrix"] = mat(r.trim.matrix);
   j["offset"] = vec(r.trim.offset);
   j["field_strength"] = r.field_strength;
-  j["units"] = r.output_units;
-  j["input_units"] = r.input_units;
+  j["raw_unit"] = r.input_units;
+  j["calibrated_unit"] = r.output_units;
   j["fit_error_percent"] = r.fit_error_percent;
   j["residual_rms"] = r.residual_rms;
   j["coverage"] = {{"bin_share", r.coverage.bin_share},

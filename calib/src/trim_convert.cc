@@ -92,13 +92,6 @@ struct Input {
   std::string cal_units;        // units of calibrated readings ("" when not recorded)
 };
 
-std::string StringField(const json& sec, const char* a, const char* b) {
-  for (const char* k : {a, b}) {
-    if (sec.contains(k) && sec[k].is_string()) return sec[k].get<std::string>();
-  }
-  return "";
-}
-
 // The factor from magnetometer `units` to uT; false for units without a physical scale.
 bool UnitsToMicroTesla(const std::string& units, double* factor) {
   static const std::map<std::string, double> kUnits = {
@@ -519,11 +512,11 @@ json SectionJson(const Mat3& m, const Vec3& o) {
 }
 
 // An accelerometer or gyroscope section with its calibrated unit (and raw unit when the source
-// convention fixes it), named as the imu pipeline names them.
+// convention fixes it), in the unit fields every sensor section uses.
 json SiSection(const Mat3& m, const Vec3& o, const char* unit, bool raw_is_si) {
   json s = SectionJson(m, o);
-  s["unit"] = unit;
-  if (raw_is_si) s["raw_unit"] = unit;
+  s[kCalibratedUnitKey] = unit;
+  if (raw_is_si) s[kRawUnitKey] = unit;
   return s;
 }
 
@@ -559,7 +552,7 @@ Status FromArduPilot(const ParamMap& p, const std::string& name, Imported* out) 
     }
     // field = m * scale * (raw + ofs) in mGauss; in uT raw_uT = raw / 10.
     json s = SectionJson(scale * m, -ofs / 10.0);
-    s["units"] = s["input_units"] = "uT";
+    s[kRawUnitKey] = s[kCalibratedUnitKey] = "uT";
     out->sections["magnetometer"] = s;
     for (const char* mot : {"COMPASS_MOT_X", "COMPASS_MOT_Y", "COMPASS_MOT_Z"}) {
       const auto m_it = p.find(mot);
@@ -612,7 +605,7 @@ Status FromPx4(const ParamMap& p, const std::string& name, Imported* out) {
     Mat3 m;
     m << scale(0), odiag(0), odiag(1), odiag(0), scale(1), odiag(2), odiag(1), odiag(2), scale(2);
     json s = SectionJson(m, off * 100.0);  // gauss -> uT
-    s["units"] = s["input_units"] = "uT";
+    s[kRawUnitKey] = s[kCalibratedUnitKey] = "uT";
     out->sections["magnetometer"] = s;
     Vec3 comp;
     TRIMLAB_RETURN_IF_ERROR(ReadTriple(p, name, mid("CAL_MAG0_", "COMP"), &any, &comp, 0.0));
@@ -793,7 +786,7 @@ Status FromNxp(const std::string& text, const std::string& name, Imported* out) 
                                 std::to_string(__builtin_popcount(w_set)) + " of 9)");
   }
   json s = SectionJson(w, v);
-  s["units"] = s["input_units"] = "uT";
+  s[kRawUnitKey] = s[kCalibratedUnitKey] = "uT";
   if (std::isfinite(b)) s["field_strength"] = b;
   out->sections["magnetometer"] = s;
   if (!ignored.empty()) {
@@ -977,8 +970,7 @@ Status ConvertTrimTo(const json& trim, const std::string& name, Convention c,
     if (sec.contains("field_strength") && sec["field_strength"].is_number()) {
       in.field_strength = sec["field_strength"].get<double>();
     }
-    in.raw_units = StringField(sec, "input_units", "raw_unit");
-    in.cal_units = StringField(sec, "units", "unit");
+    SensorSectionUnits(sec, &in.raw_units, &in.cal_units);
     if (sec.contains("gravity") && sec["gravity"].is_number()) {
       in.gravity = sec["gravity"].get<double>();
     } else if (sec.contains("fit") && sec["fit"].is_object() && sec["fit"].contains("gravity") &&

@@ -144,6 +144,39 @@ Status CheckSoftIron(const Eigen::Matrix3d& m, const std::string& where) {
   return Status::Ok();
 }
 
+// Earlier names of the unit fields and what they are now.
+struct LegacyUnitName {
+  const char* old_name;
+  const char* new_name;
+};
+constexpr LegacyUnitName kLegacyUnitNames[] = {
+    {"input_units", kRawUnitKey}, {"units", kCalibratedUnitKey}, {"unit", kCalibratedUnitKey}};
+
+// raw_unit / calibrated_unit (and their earlier names): non-empty strings, no two names of one
+// field with different values.
+Status CheckUnits(const json& section, const std::string& where) {
+  for (const char* key : {kRawUnitKey, kCalibratedUnitKey, "input_units", "units", "unit"}) {
+    if (section.contains(key) &&
+        (!section[key].is_string() || section[key].get<std::string>().empty())) {
+      return Bad(where + "." + key, "must be a non-empty string (a unit such as \"uT\")");
+    }
+  }
+  for (const char* field : {kRawUnitKey, kCalibratedUnitKey}) {
+    const char* first = section.contains(field) ? field : nullptr;
+    for (const auto& l : kLegacyUnitNames) {
+      if (std::string(l.new_name) != field || !section.contains(l.old_name)) continue;
+      if (first == nullptr) {
+        first = l.old_name;
+      } else if (section[first] != section[l.old_name]) {
+        return Bad(where, std::string("'") + l.old_name + "' (an earlier name of '" + field +
+                              "') is \"" + section[l.old_name].get<std::string>() + "\" but '" +
+                              first + "' is \"" + section[first].get<std::string>() + "\"");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
 Status CheckProvenance(const json& section, const std::string& where) {
   if (!section.contains("provenance")) return Bad(where, "missing field 'provenance'");
   const json& p = section["provenance"];
@@ -388,6 +421,7 @@ Status ValidateTrim(const json& trim, const std::string& name) {
     if (!IsSensorSectionKey(it.key())) continue;  // sections of later issues check themselves
     SensorTrim<double> t;
     TRIMLAB_RETURN_IF_ERROR(SensorTrimFromJson(it.value(), where, &t));
+    TRIMLAB_RETURN_IF_ERROR(CheckUnits(it.value(), where));
     if (it.key() == "magnetometer") {
       TRIMLAB_RETURN_IF_ERROR(CheckSoftIron(t.matrix, where + ".matrix"));
     }
@@ -427,6 +461,7 @@ Status ParseTrimText(const std::string& text, const std::string& name, json* tri
   }
   if (!dup.duplicate.empty()) return Bad(name, "duplicate key '" + dup.duplicate + "'");
   TRIMLAB_RETURN_IF_ERROR(ValidateTrim(j, name));
+  TRIMLAB_RETURN_IF_ERROR(UpgradeTrimUnitNames(&j, name));
   *trim = std::move(j);
   return Status::Ok();
 }
@@ -617,6 +652,43 @@ Status WriteTrimSection(const std::string& path, const std::string& key, const j
     info.provenance.model = section["model"].get<std::string>();
   }
   return WriteTrimSection(path, key, section, info);
+}
+
+void SensorSectionUnits(const json& section, std::string* raw_unit,
+                        std::string* calibrated_unit) {
+  auto get = [&](const char* field) {
+    if (section.contains(field) && section[field].is_string()) {
+      return section[field].get<std::string>();
+    }
+    for (const auto& l : kLegacyUnitNames) {
+      if (std::string(l.new_name) == field && section.contains(l.old_name) &&
+          section[l.old_name].is_string()) {
+        return section[l.old_name].get<std::string>();
+      }
+    }
+    return std::string();
+  };
+  if (!section.is_object()) {
+    *raw_unit = *calibrated_unit = "";
+    return;
+  }
+  *raw_unit = get(kRawUnitKey);
+  *calibrated_unit = get(kCalibratedUnitKey);
+}
+
+Status UpgradeTrimUnitNames(json* trim, const std::string& name) {
+  if (!trim->is_object()) return Status::Ok();
+  for (const char* key : kSensorSections) {
+    if (!trim->contains(key) || !(*trim)[key].is_object()) continue;
+    json& section = (*trim)[key];
+    TRIMLAB_RETURN_IF_ERROR(CheckUnits(section, name + ": " + key));
+    std::string raw, cal;
+    SensorSectionUnits(section, &raw, &cal);
+    for (const auto& l : kLegacyUnitNames) section.erase(l.old_name);
+    if (!raw.empty()) section[kRawUnitKey] = raw;
+    if (!cal.empty()) section[kCalibratedUnitKey] = cal;
+  }
+  return Status::Ok();
 }
 
 json FilterSectionFromParams(const OrientationFilterParams<double>& params,

@@ -56,7 +56,7 @@ Mat3 GyroTK() {
 json TrimWith(const Mat3& mag, const Mat3& accel, const Mat3& gyro) {
   json t = NewTrim({"dev-1", ""}, "2024-05-01T12:34:56Z");
   t["magnetometer"] = {{"matrix", MatJson(mag)}, {"offset", {12.5, -30.25, 4.125}},
-                       {"field_strength", 48.5}, {"units", "uT"}, {"provenance", Prov()}};
+                       {"field_strength", 48.5}, {"calibrated_unit", "uT"}, {"provenance", Prov()}};
   t["accelerometer"] = {{"matrix", MatJson(accel)}, {"offset", {0.11, -0.23, 0.052}},
                         {"provenance", Prov()}};
   t["gyroscope"] = {{"matrix", MatJson(gyro)}, {"offset", {0.0123, -0.0045, 0.0031}},
@@ -359,13 +359,13 @@ TEST(TrimConvert, TemperatureTermsNeedATemperature) {
 
 TEST(TrimConvert, UnitsMatter) {
   json t = DiagonalTrim();
-  t["magnetometer"]["units"] = "gauss";
+  t["magnetometer"]["calibrated_unit"] = "gauss";
   std::string text;
   ASSERT_TRUE(ConvertTrimTo(t, "T", Convention::kPx4, {{"mag"}}, &text, nullptr).ok());
   EXPECT_NEAR(Params(text)["CAL_MAG0_XOFF"], 12.5, 1e-12);  // already gauss
   ASSERT_TRUE(ConvertTrimTo(t, "T", Convention::kArduPilot, {{"mag"}}, &text, nullptr).ok());
   EXPECT_NEAR(Params(text)["COMPASS_OFS_X"], -12500.0, 1e-9);  // gauss -> mGauss, negated
-  t["magnetometer"]["units"] = "counts";
+  t["magnetometer"]["calibrated_unit"] = "counts";
   const Status s = ConvertTrimTo(t, "T", Convention::kNxp, {}, &text, nullptr);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("'counts'"), std::string::npos);
@@ -373,8 +373,8 @@ TEST(TrimConvert, UnitsMatter) {
   // Raw readings in gauss calibrated to uT (a --field-strength fit): the matrix carries the
   // unit change, which the converter takes out again.
   json mixed = DiagonalTrim();
-  mixed["magnetometer"]["input_units"] = "gauss";
-  mixed["magnetometer"]["units"] = "uT";
+  mixed["magnetometer"]["raw_unit"] = "gauss";
+  mixed["magnetometer"]["calibrated_unit"] = "uT";
   mixed["magnetometer"]["matrix"] = MatJson(100.0 * SoftIron());
   mixed["magnetometer"]["offset"] = {0.125, -0.3, 0.04};
   ASSERT_TRUE(ConvertTrimTo(mixed, "T", Convention::kArduPilot, {{"mag"}}, &text, nullptr).ok());
@@ -383,7 +383,7 @@ TEST(TrimConvert, UnitsMatter) {
   EXPECT_NEAR(ap["COMPASS_OFS_Y"], 300.0, 1e-9);
   ASSERT_TRUE(ConvertTrimTo(mixed, "T", Convention::kNxp, {}, &text, nullptr).ok());
   EXPECT_NE(text.find("fV[0] = 12.5f;"), std::string::npos) << text;
-  mixed["magnetometer"]["input_units"] = "counts";
+  mixed["magnetometer"]["raw_unit"] = "counts";
   EXPECT_FALSE(ConvertTrimTo(mixed, "T", Convention::kPx4, {{"mag"}}, &text, nullptr).ok());
   // An accelerometer trim of raw counts cannot become ArduPilot's INS_ACCSCAL: by its recorded
   // raw unit, or (unrecorded) by the scale range.

@@ -14,7 +14,7 @@ const char kTrim[] = R"({
   "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0",
   "magnetometer": {
     "matrix": [1.04, 0.021, -0.013, 0.021, 0.97, 0.034, -0.013, 0.034, 0.99],
-    "offset": [12.5, -30.25, 4.125], "field_strength": 48.5, "units": "uT",
+    "offset": [12.5, -30.25, 4.125], "field_strength": 48.5, "calibrated_unit": "uT",
     "provenance": {"pipeline": "mag", "capture": "cap.csv", "model": "ellipsoid",
                    "options": {}, "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0"}},
   "accelerometer": {

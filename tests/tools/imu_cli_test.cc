@@ -56,6 +56,9 @@ TEST(ImuCli, CalibratesAndWritesBothSections) {
   ASSERT_TRUE(trim.contains("gyroscope"));
   EXPECT_EQ(trim["accelerometer"]["provenance"]["pipeline"], "imu");
   EXPECT_EQ(trim["accelerometer"]["raw_unit"], "counts");
+  EXPECT_EQ(trim["accelerometer"]["calibrated_unit"], "m/s^2");
+  EXPECT_EQ(trim["gyroscope"]["calibrated_unit"], "rad/s");
+  EXPECT_FALSE(trim["accelerometer"].contains("unit"));
   EXPECT_TRUE(trim["gyroscope"]["parameters"].contains("misalignment_zy"));
   EXPECT_GT(trim["gyroscope"]["parameters"]["scale_x"]["sigma"].get<double>(), 0.0);
   TrimBundle<double> bundle;

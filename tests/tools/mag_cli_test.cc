@@ -88,7 +88,9 @@ TEST(MagCli, GaussCaptureWithoutOtherColumnsWorksAsGiven) {
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_NE(r.out.find("gauss"), std::string::npos) << r.out;
   const nlohmann::json trim = LoadTrim(out);
-  EXPECT_EQ(trim["magnetometer"]["units"], "gauss");
+  EXPECT_EQ(trim["magnetometer"]["calibrated_unit"], "gauss");
+  EXPECT_EQ(trim["magnetometer"]["raw_unit"], "gauss");
+  EXPECT_FALSE(trim["magnetometer"].contains("units"));
   EXPECT_NEAR(trim["magnetometer"]["field_strength"].get<double>(), config.field_ut / 100.0, 0.005);
 }
 
@@ -193,7 +195,7 @@ TEST(MagCli, MergesIntoAnExistingTrimAndHonoursOptions) {
   EXPECT_EQ(trim["magnetometer"]["model"], "hard_iron");
   EXPECT_FALSE(trim["magnetometer"].contains("dip_angle"));
   EXPECT_DOUBLE_EQ(trim["magnetometer"]["field_strength"].get<double>(), 50.0);
-  EXPECT_EQ(trim["magnetometer"]["units"], "uT");
+  EXPECT_EQ(trim["magnetometer"]["calibrated_unit"], "uT");
 }
 
 TEST(MagCli, MergesAnEllipsoidFitBesideAnotherSection) {
@@ -213,7 +215,7 @@ TEST(MagCli, MergesAnEllipsoidFitBesideAnotherSection) {
   EXPECT_TRUE(trim.contains("gyroscope"));
   EXPECT_EQ(trim["magnetometer"]["model"], "ellipsoid");
   EXPECT_DOUBLE_EQ(trim["magnetometer"]["field_strength"].get<double>(), 50.0);
-  EXPECT_EQ(trim["magnetometer"]["units"], "uT");
+  EXPECT_EQ(trim["magnetometer"]["calibrated_unit"], "uT");
 }
 
 TEST(MagCli, BadOptionsExitTwo) {

@@ -147,6 +147,19 @@ Status FilterParamsFromTrim(const nlohmann::json& trim, const std::string& name,
 Status SetTrimFilterParams(const std::string& filter_path, const std::string& trim_name,
                            nlohmann::json* trim, std::vector<std::string>* notes);
 
+// Unit fields of a sensor section (docs/trim-format.md, "Sensor sections"): "raw_unit" (raw
+// readings and offset) and "calibrated_unit" (what matrix * (raw - offset) gives).
+inline constexpr const char* kRawUnitKey = "raw_unit";
+inline constexpr const char* kCalibratedUnitKey = "calibrated_unit";
+// The units of a sensor section ("" when not recorded); reads the names of files written before
+// the names were unified ("input_units", "units", "unit") too.
+void SensorSectionUnits(const nlohmann::json& section, std::string* raw_unit,
+                        std::string* calibrated_unit);
+// Renames those earlier unit fields of the sensor sections to raw_unit / calibrated_unit (done
+// by ParseTrimText, so every loaded trim uses one naming). A section holding an earlier name
+// beside the new one with another value is an error naming both.
+Status UpgradeTrimUnitNames(nlohmann::json* trim, const std::string& name);
+
 // "YYYY-MM-DDTHH:MM:SSZ" for the current time (UTC).
 std::string TrimTimestampNow();
 // Parses "YYYY-MM-DDTHH:MM:SS[.fraction]Z" (UTC) into seconds since 1970-01-01 (fraction dropped).
