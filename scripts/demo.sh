@@ -14,11 +14,13 @@ samples=datasets/samples
 
 echo
 echo "== 1. magnetometer: hard/soft-iron fit of a hand tumble ($samples/mag_tumble.csv)"
-$t mag --input "$samples/mag_tumble.csv" --output "$out/trim.json" --report "$out/mag_report.html"
+$t mag --input "$samples/mag_tumble.csv" --output "$out/trim.json" --report "$out/mag_report.html" \
+  --device-id demo-board-01 --serial DEMO0001
 
 echo
 echo "== 2. accelerometer + gyroscope: multi-position calibration from raw counts ($samples/imu_poses.csv)"
-$t imu --input "$samples/imu_poses.csv" --output "$out/trim.json" --report "$out/imu_report.html"
+$t imu --input "$samples/imu_poses.csv" --output "$out/trim.json" --report "$out/imu_report.html" \
+  --device-id demo-board-01 --serial DEMO0001
 
 echo
 echo "== 3. firmware exports: C header and CRC-checked blob, then the blob checked against the trim"
