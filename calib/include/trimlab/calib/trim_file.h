@@ -3,13 +3,16 @@
 //   {"format": "trimlab-trim", "version": 1,
 //    "device_id": "imu-board-07", "serial": "SN0042" (optional),
 //    "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0",
-//    "magnetometer": {..., "provenance": {...}}, "accelerometer": {...}, "gyroscope": {...}, ...}
+//    "magnetometer": {..., "provenance": {...}}, "accelerometer": {...}, "gyroscope": {...},
+//    "orientation_filter": {...}, ...}
 //
 // Each pipeline writes its own section; writing a section keeps the others already in the file
-// (so `trimlab mag` then `trimlab imu` build one trim). Sensor sections share the fields
-// "matrix" (3x3 row-major), "offset" (3) and optionally "temperature" {"order", "ref_c",
-// "coeffs" (3 x order, row-major by axis)} with calibrated = matrix * (raw - offset(temp)), and
-// carry "provenance" {"pipeline", "capture", "model", "options", "created", "tool_version"}.
+// (so `trimlab mag` then `trimlab imu` build one trim), and refuses a file of another device.
+// Sensor sections share the fields "matrix" (3x3 row-major), "offset" (3) and optionally
+// "temperature" {"order", "ref_c", "coeffs" (3 x order, row-major by axis)} with
+// calibrated = matrix * (raw - offset(temp)), "raw_unit" and "calibrated_unit", and carry
+// "provenance" {"pipeline", "capture", "model", "options", "created", "tool_version"}. The
+// "orientation_filter" section holds the orientation-filter parameters (kFilterSectionKey).
 #pragma once
 
 #include <cstdint>
