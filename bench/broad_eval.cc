@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <dirent.h>
 #include <map>
 #include <string>
@@ -91,6 +92,10 @@ Errors Evaluate(const std::vector<Quat>& est, const std::vector<Quat>& ref,
   out.inclination = std::sqrt(si / n) * deg;
   return out;
 }
+
+// CPU time spent in the smoother and samples smoothed, per mode (0: 9D, 1: 6D).
+double g_smoother_seconds[2] = {0, 0};
+double g_smoother_samples[2] = {0, 0};
 
 struct Track {
   std::vector<Quat> forward, offline;
@@ -174,6 +179,7 @@ Track Run(const trimlab::Capture& cap, const trimlab::OrientationFilterParams<do
     trimlab::calib::SmootherOptions options;
     options.marg = marg;
     options.settle_time_s = FLAGS_settle_time;
+    const std::clock_t start = std::clock();
     const trimlab::Status s = trimlab::calib::SmoothOrientation<T>(
         in, pt, options, [&](const trimlab::calib::SmoothedSample<T>& x) {
           const size_t i = x.index;
@@ -189,6 +195,9 @@ Track Run(const trimlab::Capture& cap, const trimlab::OrientationFilterParams<do
           out.flags_f[i] = x.forward.flags;
           out.flags_b[i] = x.backward.flags;
         });
+    g_smoother_seconds[marg ? 0 : 1] +=
+        static_cast<double>(std::clock() - start) / CLOCKS_PER_SEC;
+    g_smoother_samples[marg ? 0 : 1] += static_cast<double>(n);
     if (!s.ok()) {
       std::fprintf(stderr, "%s: %s\n", cap.source.c_str(), s.message().c_str());
       out.offline.assign(n, Quat::Constant(NAN));
@@ -347,6 +356,13 @@ int main(int argc, char** argv) {
                   sum_off.inclination / count, imu_incl_off / count);
     }
     std::printf("\n");
+  }
+  if (offline && g_smoother_samples[0] > 0) {
+    std::printf("\nsmoother CPU time (%s, all passes and the fusion, sink included): 9D %.0f ns/sample, "
+                "6D %.0f ns/sample\n",
+                FLAGS_float_filter ? "float" : "double",
+                1e9 * g_smoother_seconds[0] / g_smoother_samples[0],
+                1e9 * g_smoother_seconds[1] / g_smoother_samples[1]);
   }
   std::printf("\nVQF 2.1.1 defaults on the same 15 trials (issue 6): 9D total undisturbed 1.93, "
               "disturbed 3.33, all 2.58; 6D inclination 0.77 (deg)\n");

@@ -164,6 +164,68 @@ Status CheckInput(const SmootherInput& in, const SmootherOptions& options) {
   return Status::Ok();
 }
 
+// The Kalman update of the forward error state with the backward estimate as a measurement of
+// M of its rows (M = 6: all; M = 5: all but the heading, row 2), R = H P_b H^T:
+//   S = H P_f H^T + rho R,  K = P_f H^T S^-1,  dx = K H y,
+//   P_s = (I - K H) P_f (I - K H)^T + K R K^T
+//       = P_f - K (H P_f) - (K (H P_f))^T + K (H P_f H^T + R) K^T
+// (Joseph form: the covariance of the fused error for this gain, whatever rho). S is solved by
+// a Cholesky factorisation written out for these small fixed sizes. False when S is not
+// positive definite.
+template <typename T, int M>
+bool MeasurementUpdate(const M6<T>& p_f, const M6<T>& p_b, const T* y, const T& rho,
+                       Eigen::Matrix<T, 6, 1>* dx, M6<T>* p) {
+  using std::sqrt;
+  int rows[6];
+  for (int i = 0, m = 0; i < 6; ++i) {
+    if (M == 6 || i != 2) rows[m++] = i;
+  }
+  Eigen::Matrix<T, M, M> r, hph, l;
+  Eigen::Matrix<T, M, 6> hp;  // H P_f
+  for (int a = 0; a < M; ++a) {
+    hp.row(a) = p_f.row(rows[a]);
+    for (int b = 0; b < M; ++b) {
+      r(a, b) = p_b(rows[a], rows[b]);
+      hph(a, b) = p_f(rows[a], rows[b]);
+    }
+  }
+  // S = L L^T.
+  l.setZero();
+  for (int j = 0; j < M; ++j) {
+    T d = hph(j, j) + rho * r(j, j);
+    for (int k = 0; k < j; ++k) d -= l(j, k) * l(j, k);
+    if (!(d > T(0))) return false;
+    l(j, j) = sqrt(d);
+    for (int i = j + 1; i < M; ++i) {
+      T v = hph(i, j) + rho * r(i, j);
+      for (int k = 0; k < j; ++k) v -= l(i, k) * l(j, k);
+      l(i, j) = v / l(j, j);
+    }
+  }
+  // K^T = S^-1 H P_f: forward then backward substitution, column by column.
+  Eigen::Matrix<T, M, 6> kt = hp;
+  for (int c = 0; c < 6; ++c) {
+    for (int i = 0; i < M; ++i) {
+      T v = kt(i, c);
+      for (int k = 0; k < i; ++k) v -= l(i, k) * kt(k, c);
+      kt(i, c) = v / l(i, i);
+    }
+    for (int i = M - 1; i >= 0; --i) {
+      T v = kt(i, c);
+      for (int k = i + 1; k < M; ++k) v -= l(k, i) * kt(k, c);
+      kt(i, c) = v / l(i, i);
+    }
+  }
+  Eigen::Matrix<T, M, 1> z;
+  for (int a = 0; a < M; ++a) z[a] = y[rows[a]];
+  *dx = kt.transpose() * z;
+  const M6<T> khp = kt.transpose() * hp;
+  const Eigen::Matrix<T, M, M> s_r = hph + r;
+  const M6<T> q = p_f - khp - khp.transpose() + kt.transpose() * (s_r * kt);
+  *p = T(0.5) * (q + q.transpose());
+  return true;
+}
+
 // The settling ramp of one direction: its information enters the fusion with the weight
 // w = 3 x^2 - 2 x^3, x = elapsed / settle clamped to [0, 1] (0 at its alignment, 1 after
 // `settle` seconds, smooth at both ends). NaN elapsed (not aligned yet) gives 0.
@@ -218,42 +280,14 @@ OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& fo
     y[3 + i] = y_bias[i];
   }
 
-  // Rows of the error state the backward estimate measures.
-  int rows[6];
-  int m = 0;
-  for (int i = 0; i < 6; ++i) {
-    if (shared_heading || i != 2) rows[m++] = i;
-  }
-  using MatX = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6>;
-  using Mat6X = Eigen::Matrix<T, 6, Eigen::Dynamic, 0, 6, 6>;
-  using VecX = Eigen::Matrix<T, Eigen::Dynamic, 1, 0, 6, 1>;
-  const M6<T>& p_f = forward.covariance;
-  // Gain for the weighted informations: P_f / w_f and P_b / w_b, i.e.
+  // Gain for the weighted informations P_f / w_f and P_b / w_b:
   //   K = P_f H^T (H P_f H^T + rho H P_b H^T)^-1,  rho = w_f / w_b.
   const T rho = forward_weight / backward_weight;
-  MatX r(m, m), s(m, m);
-  Mat6X pht(6, m);
-  VecX z(m);
-  for (int a = 0; a < m; ++a) {
-    z[a] = y[rows[a]];
-    pht.col(a) = p_f.col(rows[a]);
-    for (int b = 0; b < m; ++b) {
-      r(a, b) = p_b(rows[a], rows[b]);
-      s(a, b) = p_f(rows[a], rows[b]) + rho * r(a, b);
-    }
-  }
-  const Eigen::LDLT<MatX> ldlt(s);
-  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return out;
-  // K^T = S^-1 H P_f.
-  const Mat6X k = ldlt.solve(pht.transpose()).transpose();
-  Eigen::Matrix<T, 6, 1> dx = Eigen::Matrix<T, 6, 1>::Zero();
-  for (int a = 0; a < m; ++a) dx += k.col(a) * z[a];
-  // Covariance of the fused error for this gain (Joseph form, valid for any gain):
-  //   P_s = (I - K H) P_f (I - K H)^T + K (H P_b H^T) K^T.
-  M6<T> ikh = M6<T>::Identity();
-  for (int a = 0; a < m; ++a) ikh.col(rows[a]) -= k.col(a);
-  M6<T> p = ikh * p_f * ikh.transpose() + k * r * k.transpose();
-  p = T(0.5) * (p + p.transpose());
+  Eigen::Matrix<T, 6, 1> dx;
+  M6<T> p;
+  const bool ok = shared_heading ? MeasurementUpdate<T, 6>(forward.covariance, p_b, y, rho, &dx, &p)
+                                 : MeasurementUpdate<T, 5>(forward.covariance, p_b, y, rho, &dx, &p);
+  if (!ok) return out;
   if (!dx.allFinite() || !p.allFinite()) return out;
   out.q_earth_sensor = oi::Normalized(
       oi::Mul(oi::ExpRotationVector<T>(V3<T>(dx.template head<3>())), forward.q_earth_sensor));
