@@ -26,6 +26,7 @@ DEFINE_double(max_fit_error, 2.0, "quality gate: largest fit error (RMS residual
 DEFINE_double(min_coverage, 0.4, "quality gate: smallest share of equal-area sphere bins visited");
 DEFINE_double(max_empty_cap, 110.0, "quality gate: largest cap without data (deg; 90 = a hemisphere)");
 DEFINE_double(max_direction_error, 1.0, "quality gate: largest predicted direction error (deg, 1 sigma RMS)");
+DEFINE_double(max_axis_ratio, 2.5, "quality gate: largest soft-iron axis ratio (largest / smallest eigenvalue of W)");
 DEFINE_double(min_field, 20.0, "quality gate: smallest plausible field strength (uT data only)");
 DEFINE_double(max_field, 70.0, "quality gate: largest plausible field strength (uT data only)");
 
@@ -41,7 +42,8 @@ Status Options(calib::MagOptions* o) {
   }
   if (!(std::fabs(FLAGS_dip) <= 89)) return Status::InvalidInput("--dip must be in [-89, 89] degrees");
   const double gates[] = {FLAGS_max_fit_error, FLAGS_min_coverage, FLAGS_max_empty_cap,
-                          FLAGS_max_direction_error, FLAGS_min_field, FLAGS_max_field};
+                          FLAGS_max_direction_error, FLAGS_min_field, FLAGS_max_field,
+                          FLAGS_max_axis_ratio};
   for (double g : gates) {
     if (!(g >= 0) || !std::isfinite(g)) {
       return Status::InvalidInput("quality thresholds must be non-negative numbers");
@@ -57,6 +59,8 @@ Status Options(calib::MagOptions* o) {
   o->gate.min_bin_share = FLAGS_min_coverage;
   o->gate.max_empty_cap_deg = FLAGS_max_empty_cap;
   o->gate.max_direction_error_deg = FLAGS_max_direction_error;
+  if (!(FLAGS_max_axis_ratio >= 1)) return Status::InvalidInput("--max-axis-ratio must be at least 1");
+  o->gate.max_axis_ratio = FLAGS_max_axis_ratio;
   o->gate.min_field_ut = FLAGS_min_field;
   o->gate.max_field_ut = FLAGS_max_field;
   return Status::Ok();
@@ -70,6 +74,7 @@ void PrintResult(const calib::MagResult& r) {
   std::printf("field strength   %.6g %s\n", r.field_strength, u.c_str());
   std::printf("fit error        %.3g %% (residual RMS %.3g %s)\n", r.fit_error_percent,
               r.residual_rms, r.input_units.c_str());
+  std::printf("soft iron        axis ratio %.4g\n", r.axis_ratio);
   std::printf("coverage         %.0f %% of the sphere, largest empty cap %.0f deg\n",
               100.0 * r.coverage.bin_share, r.coverage.largest_empty_cap_deg);
   std::printf("predicted error  direction %.3g deg, heading %.3g deg (1 sigma)\n",
@@ -137,6 +142,7 @@ int RunMag(const std::vector<std::string>& positional) {
                              {"min_coverage", FLAGS_min_coverage},
                              {"max_empty_cap_deg", FLAGS_max_empty_cap},
                              {"max_direction_error_deg", FLAGS_max_direction_error},
+                             {"max_axis_ratio", FLAGS_max_axis_ratio},
                              {"field_range_ut", {FLAGS_min_field, FLAGS_max_field}}};
   // The report first: if it cannot be written, the trim is left untouched.
   if (!FLAGS_report.empty()) s = WriteFileAtomically(FLAGS_report, html);

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -443,6 +444,17 @@ Status CalibrateMagnetometer(const Capture& capture, const MagOptions& options, 
   if (out.direction_error.rms_deg > g.max_direction_error_deg) {
     out.gate_failures.push_back("predicted direction error " + Num(out.direction_error.rms_deg, 3) +
                                 " deg (1 sigma) exceeds " + Num(g.max_direction_error_deg, 3) + " deg");
+  }
+  {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> w_eig(p.matrix, Eigen::EigenvaluesOnly);
+    const Eigen::Vector3d ev = w_eig.eigenvalues();  // ascending
+    out.axis_ratio = ev(0) > 0 ? ev(2) / ev(0) : std::numeric_limits<double>::infinity();
+  }
+  if (!(out.axis_ratio <= g.max_axis_ratio)) {
+    out.gate_failures.push_back(
+        "soft-iron axis ratio " + Num(out.axis_ratio, 3) + " exceeds " + Num(g.max_axis_ratio, 3) +
+        ": no shield stretches the field that much; the capture does not determine the ellipsoid "
+        "(rotate through more orientations, away from magnetic disturbances)");
   }
   const double rejected_share = static_cast<double>(out.rejected) / std::max(1, out.samples);
   if (rejected_share > g.max_rejected_share) {

@@ -67,6 +67,7 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
   report.AddSummary("units", in_u + (out_u != in_u ? " in, " + out_u + " out" : ""));
   report.AddSummary("field strength", r.field_strength, out_u, 6);
   report.AddSummary("fit error", r.fit_error_percent, "%", 4);
+  report.AddSummary("soft-iron axis ratio", r.axis_ratio, "", 4);
   report.AddSummary("residual RMS", r.residual_rms, in_u, 4);
   report.AddSummary("noise estimate", r.fit.noise_sigma, in_u, 4);
   report.AddSummary("coverage", 100.0 * r.coverage.bin_share, "% of " +

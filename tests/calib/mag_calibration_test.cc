@@ -444,6 +444,29 @@ TEST(MagGate, ImplausibleFieldInMicroteslaFailsTheGate) {
   EXPECT_FALSE(r.passed());
 }
 
+// The axis ratio of W is measured (the truth's within noise) and a ratio beyond the limit fails
+// the gate naming it.
+TEST(MagGate, SoftIronAxisRatioIsMeasuredAndGated) {
+  std::mt19937_64 rng(13);
+  MagParams truth;
+  truth.field = 45;
+  truth.offset = Eigen::Vector3d(12, -30, 8);
+  const Eigen::Vector3d ev(1.3, 1.0, 1.0 / 1.3);  // axis ratio 1.69, det 1
+  const Eigen::Matrix3d rot = Eigen::AngleAxisd(0.4, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  truth.matrix = rot * ev.asDiagonal() * rot.transpose();
+  const Capture cap = FromPoints(EllipsoidPoints(truth, 800, kNoise, 180, &rng));
+  MagResult r;
+  ASSERT_TRUE(CalibrateMagnetometer(cap, MagOptions(), &r).ok());
+  EXPECT_TRUE(r.passed()) << MagQualityStatus(r).message();
+  EXPECT_NEAR(r.axis_ratio, 1.69, 0.02);
+  MagOptions o;
+  o.gate.max_axis_ratio = 1.5;
+  ASSERT_TRUE(CalibrateMagnetometer(cap, o, &r).ok());
+  EXPECT_FALSE(r.passed());
+  EXPECT_NE(MagQualityStatus(r).message().find("axis ratio"), std::string::npos)
+      << MagQualityStatus(r).message();
+}
+
 // ---- joint alignment -----------------------------------------------------------------------------
 
 TEST(MagJoint, RecoversTheMagnetometerToAccelerometerRotation) {

@@ -224,6 +224,7 @@ TEST(MagCli, BadOptionsExitTwo) {
   EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --model sphere").exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --loss l2").exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --field-strength -3").exit_code, 2);
+  EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --max-axis-ratio 0.5").exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap).exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --no-such-flag").exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output /no/such/dir/trim.json").exit_code, 2);

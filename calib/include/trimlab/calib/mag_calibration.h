@@ -157,6 +157,10 @@ struct MagQualityThresholds {
   double max_empty_cap_deg = 110.0;      // largest cap without data (90 = a hemisphere)
   double max_direction_error_deg = 1.0;  // predicted 1-sigma RMS direction error
   double max_rejected_share = 0.2;       // share of samples the robust loss rejected
+  // Largest soft-iron axis ratio (largest / smallest eigenvalue of W). Shields and screws inside
+  // a product stretch the field by tens of percent; a ratio beyond this means the capture did not
+  // determine the ellipsoid (a fit running away along a direction the data leave open).
+  double max_axis_ratio = 2.5;
   double min_field_ut = 20.0;            // plausible geomagnetic field (checked for uT data)
   double max_field_ut = 70.0;
 };
@@ -218,6 +222,7 @@ struct MagResult {
   std::string input_units;   // "uT", "gauss", "counts", ... (declared or detected)
   std::string output_units;  // input units, or "uT" with an absolute field strength
   double fit_error_percent = 0;
+  double axis_ratio = 1;     // soft iron: largest / smallest eigenvalue of W
   double residual_rms = 0;   // units of raw
   int samples = 0;
   int rejected = 0;
