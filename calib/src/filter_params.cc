@@ -4,6 +4,8 @@
 
 #include "trimlab/datasets/atomic_file.h"
 
+#include "json_text.h"
+
 namespace trimlab::calib {
 namespace {
 
@@ -136,8 +138,8 @@ json FilterParamsToJson(const P& params) {
 Status LoadFilterParams(const std::string& path, P* params) {
   std::string text;
   TRIMLAB_RETURN_IF_ERROR(ReadFileToString(path, &text));
-  json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded()) return Status::InvalidInput(path + ": not valid JSON");
+  json j;
+  TRIMLAB_RETURN_IF_ERROR(ParseJsonText(text, path, &j));
   return FilterParamsFromJson(j, path, params);
 }
 

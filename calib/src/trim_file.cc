@@ -5,8 +5,6 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
-#include <functional>
-#include <set>
 #include <vector>
 
 #include <sys/stat.h>
@@ -17,6 +15,8 @@
 
 #include "trimlab/calib/filter_params.h"
 #include "trimlab/datasets/atomic_file.h"
+
+#include "json_text.h"
 
 #ifndef TRIMLAB_VERSION
 #define TRIMLAB_VERSION "unknown"
@@ -215,34 +215,6 @@ std::string PipelineForKey(const std::string& key) {
 }
 
 // Tracks object keys while parsing to refuse duplicates (nlohmann keeps the last silently).
-struct DuplicateKeyCheck {
-  struct Frame {
-    std::set<std::string> keys;
-    std::string current;
-  };
-  std::vector<Frame> frames;
-  std::string duplicate;  // dotted path of the first duplicate key
-  bool too_deep = false;  // nesting beyond kMaxDepth (a trim is a few levels deep)
-  static constexpr int kMaxDepth = 32;
-
-  bool operator()(int depth, json::parse_event_t event, json& parsed) {
-    if (depth > kMaxDepth) {
-      too_deep = true;
-      return false;  // drop the over-deep value; the document is refused below
-    }
-    if (event == json::parse_event_t::object_start) {
-      frames.emplace_back();
-    } else if (event == json::parse_event_t::object_end) {
-      if (!frames.empty()) frames.pop_back();
-    } else if (event == json::parse_event_t::key && !frames.empty()) {
-      frames.back().current = parsed.get<std::string>();
-      if (!frames.back().keys.insert(frames.back().current).second && duplicate.empty()) {
-        for (const auto& f : frames) duplicate += (duplicate.empty() ? "" : ".") + f.current;
-      }
-    }
-    return true;
-  }
-};
 
 }  // namespace
 
@@ -431,35 +403,8 @@ Status ValidateTrim(const json& trim, const std::string& name) {
 }
 
 Status ParseTrimText(const std::string& text, const std::string& name, json* trim) {
-  DuplicateKeyCheck dup;
   json j;
-  try {
-    j = json::parse(text, std::ref(dup), /*allow_exceptions=*/true);
-  } catch (const json::parse_error& e) {
-    // Line and column of the byte where parsing failed.
-    const size_t at = e.byte == 0 ? 0 : std::min(e.byte - 1, text.size());
-    size_t line = 1, col = 1;
-    for (size_t i = 0; i < at; ++i) {
-      if (text[i] == '\n') {
-        ++line;
-        col = 1;
-      } else {
-        ++col;
-      }
-    }
-    std::string what = e.what();
-    const auto colon = what.rfind(": ");
-    if (colon != std::string::npos) what = what.substr(colon + 2);
-    return Status::InvalidInput(name + ":" + std::to_string(line) + ":" + std::to_string(col) +
-                                ": not valid JSON: " + what);
-  } catch (const json::exception& e) {
-    return Bad(name, std::string("not valid JSON: ") + e.what());
-  }
-  if (dup.too_deep) {
-    return Bad(name, "JSON nested deeper than " + std::to_string(DuplicateKeyCheck::kMaxDepth) +
-                         " levels: not a trim file");
-  }
-  if (!dup.duplicate.empty()) return Bad(name, "duplicate key '" + dup.duplicate + "'");
+  TRIMLAB_RETURN_IF_ERROR(ParseJsonText(text, name, &j));
   TRIMLAB_RETURN_IF_ERROR(ValidateTrim(j, name));
   TRIMLAB_RETURN_IF_ERROR(UpgradeTrimUnitNames(&j, name));
   *trim = std::move(j);

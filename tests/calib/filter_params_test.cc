@@ -5,6 +5,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "trimlab/datasets/atomic_file.h"
 
 namespace trimlab::calib {
 namespace {
@@ -51,6 +55,27 @@ TEST(FilterParams, ErrorsNameTheProblem) {
         "unit");
   check(R"js({"format": "trimlab-filter", "version": 1, "params": {"accel_noise": -1}})js", "accel_noise");
   check(R"js({"format": "trimlab-filter", "version": 1, "params": {"accel_noise": "big"}})js", "accel_noise");
+}
+
+// The file loader is strict like the trim loader: a syntax error names line and column, and a
+// duplicate key (which JSON libraries resolve silently) is refused.
+TEST(FilterParams, LoaderNamesLineColumnAndDuplicateKeys) {
+  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/filter_params_loader_test.json";
+  OrientationFilterParams<double> p;
+  ASSERT_TRUE(WriteFileAtomically(path, "{\"format\": \"trimlab-filter\",\n \"version\": 1,\n"
+                                        " \"params\": {\"accel_noise\": 0.4,,}}\n").ok());
+  Status s = LoadFilterParams(path, &p);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find(path + ":3:"), std::string::npos) << s.message();
+  ASSERT_TRUE(WriteFileAtomically(path, R"js({"format": "trimlab-filter", "version": 1,
+    "params": {"accel_noise": 0.4, "accel_noise": 0.5}})js").ok());
+  s = LoadFilterParams(path, &p);
+  EXPECT_NE(s.message().find("duplicate key 'params.accel_noise'"), std::string::npos) << s.message();
+  ASSERT_TRUE(WriteFileAtomically(path, R"js({"format": "trimlab-filter", "version": 1,
+    "params": {"accel_noise": 0.4}})js").ok());
+  EXPECT_TRUE(LoadFilterParams(path, &p).ok());
+  EXPECT_EQ(p.accel_noise, 0.4);
+  std::remove(path.c_str());
 }
 
 }  // namespace
