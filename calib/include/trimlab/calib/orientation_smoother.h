@@ -120,11 +120,13 @@ Status SmoothOrientation(const SmootherInput& input, const OrientationFilterPara
 // direction's information (settling ramp; 1 and 1: the optimal fusion of two independent
 // estimates). A direction without kOrientationInitialised, or a zero backward weight,
 // contributes nothing; a zero forward weight takes the backward estimate (in 6-axis mode with
-// the forward's heading). Flags: kOrientationInvalidInput from the forward
-// (it judges the sample's own data); initialised, rest, mag used and mag reference when either
-// direction has them; accel gated, mag disturbed and mag rejected only when both initialised
-// directions agree (each direction detects a disturbance late at its own trailing edge, so the
-// agreement trims both lags).
+// the forward's heading). Flags: kOrientationInvalidInput from the forward (it judges the
+// sample's own data; the backward's before the forward has aligned); initialised, rest, mag
+// used and mag reference when either direction has them; accel gated when both initialised
+// directions agree; mag disturbed and mag rejected when both directions that have a field
+// reference agree (one with a reference decides alone; without any, as the filters flag it).
+// Each direction detects a disturbance late at its own trailing edge, so the agreement trims
+// both lags.
 template <typename T>
 OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& forward,
                                                 const OrientationEstimate<T>& backward,
