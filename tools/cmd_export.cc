@@ -13,7 +13,6 @@
 DEFINE_string(format, "", "c-header | blob | json (canonical: sorted keys, exact numbers)");
 DEFINE_string(symbol, "trimlab_trim", "name of the static const struct the C header defines");
 // FILTER.json; the flag is defined once, with `trimlab fuse` (tools/cmd_fuse.cc).
-DECLARE_string(filter_params);
 
 namespace trimlab::tools {
 namespace {

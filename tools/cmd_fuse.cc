@@ -19,7 +19,6 @@
 #include "trimlab/estimators/orientation_filter.h"
 
 DEFINE_string(filter, "marg", "imu (gyroscope + accelerometer) or marg (+ magnetometer)");
-DEFINE_string(filter_params, "", "FILTER.json with filter parameters (docs/filters.md); defaults otherwise");
 DEFINE_string(euler, "ZYX", "Euler order of the angle columns (any of the 12, e.g. ZYX, ZXY, XYZ), or 'none'");
 DEFINE_bool(offline, false,
             "forward-backward smoothing over the whole log (post-processing, tuning reference)");
@@ -206,6 +205,6 @@ TRIMLAB_REGISTER_COMMAND(
     "start-up transient; a magnetic disturbance is bridged from both sides). Same columns, one\n"
     "row per sample; flags 0, 1, 3, 6 when either direction has them, 2, 4, 5 when both agree.\n"
     "6-axis: the heading frame is the forward filter's.",
-    "cmd_fuse.cc", {"input", "output", "trim"}, &RunFuse);
+    "cmd_fuse.cc", {"input", "output", "trim", "filter_params"}, &RunFuse);
 
 }  // namespace trimlab::tools

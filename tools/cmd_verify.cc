@@ -14,7 +14,6 @@
 
 DEFINE_string(blob, "", "trim blob to check (from 'trimlab export --format blob' or a device)");
 // FILTER.json; the flag is defined once, with `trimlab fuse` (tools/cmd_fuse.cc).
-DECLARE_string(filter_params);
 
 namespace trimlab::tools {
 namespace {

@@ -8,6 +8,9 @@ DEFINE_string(device_id, "",
               "the device the trim belongs to (1-64 printable ASCII characters, no quotes or "
               "backslashes); an existing trim file of another device is refused unless --force; "
               "empty: keep the file's, or \"unidentified\"");
+DEFINE_string(filter_params, "",
+              "FILTER.json with orientation filter parameters (docs/filters.md): the filter to run, "
+              "or the parameters to export into or verify against a blob");
 DEFINE_string(serial, "", "the device's serial number (optional; same characters and checks as --device-id)");
 DEFINE_bool(force, false,
             "write the result even when it fails the quality checks (exit code stays 1); mag, "

@@ -12,6 +12,7 @@ DECLARE_string(report);
 DECLARE_string(trim);
 DECLARE_string(device_id);
 DECLARE_string(serial);
+DECLARE_string(filter_params);
 DECLARE_bool(force);
 DECLARE_bool(quiet);
 DECLARE_bool(verbose);
