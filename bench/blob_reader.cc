@@ -131,8 +131,9 @@ void BM_ApplyBundle(benchmark::State& state) {
 }
 BENCHMARK(BM_ApplyBundle);
 
+// Arg 0: the trims only; 1: with the orientation filter section.
 void BM_ReadBlob(benchmark::State& state) {
-  const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true);
+  const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true, state.range(0) != 0);
   TrimBlobContents c;
   for (auto _ : state) {
     benchmark::DoNotOptimize(MeasuredRead(blob, &c));
@@ -141,19 +142,7 @@ void BM_ReadBlob(benchmark::State& state) {
   state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(blob.size()));
   state.counters["blob_bytes"] = static_cast<double>(blob.size());
 }
-BENCHMARK(BM_ReadBlob);
-
-void BM_ReadBlobWithFilter(benchmark::State& state) {
-  const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true, true);
-  TrimBlobContents c;
-  for (auto _ : state) {
-    benchmark::DoNotOptimize(MeasuredRead(blob, &c));
-    benchmark::ClobberMemory();
-  }
-  state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(blob.size()));
-  state.counters["blob_bytes"] = static_cast<double>(blob.size());
-}
-BENCHMARK(BM_ReadBlobWithFilter);
+BENCHMARK(BM_ReadBlob)->ArgName("filter")->Arg(0)->Arg(1);
 
 void BM_Crc32(benchmark::State& state) {
   const std::vector<uint8_t> blob = MakeBlob(MakeBundle(), true);

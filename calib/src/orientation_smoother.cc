@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 
 #include "trimlab/estimators/altimeter.h"
+#include "trimlab/estimators/rotations.h"
 
 namespace trimlab::calib {
 namespace {
@@ -16,28 +17,7 @@ namespace {
 namespace oi = orientation_internal;
 
 template <typename T>
-using V3 = Eigen::Matrix<T, 3, 1>;
-template <typename T>
-using Q4 = Eigen::Matrix<T, 4, 1>;
-template <typename T>
 using M6 = Eigen::Matrix<T, 6, 6>;
-
-template <typename T>
-Q4<T> Conj(const Q4<T>& q) {
-  return Q4<T>(q[0], -q[1], -q[2], -q[3]);
-}
-
-// Rotation vector (rad) of a unit quaternion, angle in [0, pi].
-template <typename T>
-V3<T> LogQuat(Q4<T> q) {
-  using std::atan2;
-  using std::sqrt;
-  if (q[0] < T(0)) q = -q;
-  const V3<T> v = q.template tail<3>();
-  const T s = sqrt(v.squaredNorm());
-  if (s < T(1e-12)) return T(2) * v;
-  return v * (T(2) * atan2(s, q[0]) / s);
-}
 
 // The forward filter's output at one sample.
 template <typename T>
@@ -137,8 +117,8 @@ bool Step(const SmootherInput& in, bool marg, bool backward, size_t k, const uin
     if (!f->state().initialised) return false;
     use_mag = false;
   }
-  const V3<T> g = backward ? V3<T>((-in.gyro[kg]).cast<T>()) : V3<T>(in.gyro[kg].cast<T>());
-  const V3<T> a = in.accel[k].cast<T>();
+  const Vec3<T> g = backward ? Vec3<T>((-in.gyro[kg]).cast<T>()) : Vec3<T>(in.gyro[kg].cast<T>());
+  const Vec3<T> a = in.accel[k].cast<T>();
   if (use_mag) {
     f->UpdateMarg(g, a, in.mag[k].cast<T>(), static_cast<T>(dt));
   } else {
@@ -256,7 +236,7 @@ OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& fo
   if (!f_ok || !b_ok) return out;
 
   // The backward estimate relative to the forward one, in the forward's earth frame.
-  Q4<T> d = oi::Mul(backward.q_earth_sensor, Conj(forward.q_earth_sensor));
+  Quat<T> d = oi::Mul(backward.q_earth_sensor, QuatConjugate(forward.q_earth_sensor));
   M6<T> p_b = backward.covariance;
   if (!shared_heading) {
     // Turn the backward frame about up so that the difference has no heading part: with the
@@ -264,7 +244,7 @@ OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& fo
     using std::sqrt;
     const T tn = sqrt(d[0] * d[0] + d[3] * d[3]);
     if (tn > T(1e-9)) {
-      const Q4<T> twist_inv(d[0] / tn, T(0), T(0), -d[3] / tn);
+      const Quat<T> twist_inv(d[0] / tn, T(0), T(0), -d[3] / tn);
       d = oi::Mul(twist_inv, d);
       const Eigen::Matrix<T, 3, 3> r = oi::ToMatrix(twist_inv);
       p_b.template block<3, 3>(0, 0) = r * p_b.template block<3, 3>(0, 0) * r.transpose();
@@ -272,8 +252,8 @@ OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& fo
       p_b.template block<3, 3>(3, 0) = p_b.template block<3, 3>(0, 3).transpose();
     }
   }
-  const V3<T> y_theta = LogQuat(d);
-  const V3<T> y_bias = backward.gyro_bias - forward.gyro_bias;
+  const Vec3<T> y_theta = QuatToRotationVector(d);
+  const Vec3<T> y_bias = backward.gyro_bias - forward.gyro_bias;
   T y[6];
   for (int i = 0; i < 3; ++i) {
     y[i] = y_theta[i];
@@ -290,7 +270,7 @@ OrientationEstimate<T> FuseOrientationEstimates(const OrientationEstimate<T>& fo
   if (!ok) return out;
   if (!dx.allFinite() || !p.allFinite()) return out;
   out.q_earth_sensor = oi::Normalized(
-      oi::Mul(oi::ExpRotationVector<T>(V3<T>(dx.template head<3>())), forward.q_earth_sensor));
+      oi::Mul(oi::ExpRotationVector<T>(Vec3<T>(dx.template head<3>())), forward.q_earth_sensor));
   out.gyro_bias = forward.gyro_bias + dx.template tail<3>();
   out.covariance = p;
   return out;
