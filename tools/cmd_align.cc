@@ -79,12 +79,9 @@ void PrintResult(const calib::AlignResult& r) {
 }
 
 int RunAlign(const std::vector<std::string>& positional) {
-  const std::string input = !FLAGS_input.empty() ? FLAGS_input
-                            : positional.empty()  ? ""
-                                                  : positional.front();
-  if (positional.size() > (FLAGS_input.empty() ? 1u : 0u)) {
-    return Report("align", Status::InvalidInput("unexpected argument '" + positional.back() +
-                                                "' (options start with --)"));
+  std::string input;
+  if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
+    return Report("align", a);
   }
   calib::AlignOptions options;
   Status s = Options(&options);

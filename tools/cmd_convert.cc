@@ -106,10 +106,7 @@ int RunFrom() {
 }
 
 int RunConvert(const std::vector<std::string>& positional) {
-  if (!positional.empty()) {
-    return Report("convert", Status::InvalidInput("unexpected argument '" + positional.front() +
-                                                  "' (options start with --)"));
-  }
+  if (const Status a = NoPositionalArgs(positional); !a.ok()) return Report("convert", a);
   if (FLAGS_to.empty() == FLAGS_from.empty()) {
     return Report("convert", Status::InvalidInput("give exactly one of --to and --from"));
   }

@@ -23,12 +23,9 @@ std::string OrderTag() {
 }
 
 int RunEcompass(const std::vector<std::string>& positional) {
-  const std::string input = !FLAGS_input.empty() ? FLAGS_input
-                            : positional.empty()  ? ""
-                                                  : positional.front();
-  if (positional.size() > (FLAGS_input.empty() ? 1u : 0u)) {
-    return Report("ecompass", Status::InvalidInput("unexpected argument '" + positional.back() +
-                                                   "' (options start with --)"));
+  std::string input;
+  if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
+    return Report("ecompass", a);
   }
   Status s = RequireFlag(FLAGS_output, "output");
   if (s.ok()) s = CheckWritable(FLAGS_output);

@@ -18,10 +18,7 @@ namespace trimlab::tools {
 namespace {
 
 int RunExport(const std::vector<std::string>& positional) {
-  if (!positional.empty()) {
-    return Report("export", Status::InvalidInput("unexpected argument '" + positional.front() +
-                                                 "' (options start with --)"));
-  }
+  if (const Status a = NoPositionalArgs(positional); !a.ok()) return Report("export", a);
   Status s = RequireFlag(FLAGS_trim, "trim");
   if (s.ok()) s = RequireFlag(FLAGS_format, "format");
   if (s.ok()) s = RequireFlag(FLAGS_output, "output");

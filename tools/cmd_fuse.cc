@@ -29,12 +29,9 @@ namespace {
 constexpr double kDeg = 180.0 / 3.14159265358979323846;
 
 int RunFuse(const std::vector<std::string>& positional) {
-  const std::string input = !FLAGS_input.empty() ? FLAGS_input
-                            : positional.empty()  ? ""
-                                                  : positional.front();
-  if (positional.size() > (FLAGS_input.empty() ? 1u : 0u)) {
-    return Report("fuse", Status::InvalidInput("unexpected argument '" + positional.back() +
-                                               "' (options start with --)"));
+  std::string input;
+  if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
+    return Report("fuse", a);
   }
   if (FLAGS_filter != "imu" && FLAGS_filter != "marg") {
     return Report("fuse", Status::InvalidInput("--filter must be imu or marg, not '" + FLAGS_filter + "'"));

@@ -10,10 +10,9 @@ namespace {
 
 int RunInfo(const std::vector<std::string>& positional) {
   Capture capture;
-  const std::string path = !FLAGS_input.empty() ? FLAGS_input
-                           : positional.empty() ? ""
-                                                : positional.front();
-  Status s = LoadCapture(path, {}, "trimlab info", &capture);
+  std::string path;
+  Status s = InputFromArgs(FLAGS_input, positional, &path);
+  if (s.ok()) s = LoadCapture(path, {}, "trimlab info", &capture);
   if (!s.ok()) return Report("info", s);
   std::printf("%s\n", capture.Summary().c_str());
   return kExitOk;

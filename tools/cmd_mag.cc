@@ -92,21 +92,14 @@ void PrintResult(const calib::MagResult& r) {
 }
 
 int RunMag(const std::vector<std::string>& positional) {
-  const std::string input = !FLAGS_input.empty() ? FLAGS_input
-                            : positional.empty()  ? ""
-                                                  : positional.front();
-  if (positional.size() > (FLAGS_input.empty() ? 1u : 0u)) {
-    return Report("mag", Status::InvalidInput("unexpected argument '" + positional.back() +
-                                              "' (options start with --)"));
+  std::string input;
+  if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
+    return Report("mag", a);
   }
   calib::MagOptions options;
   calib::TrimSectionInfo info;
   Status s = Options(&options);
-  if (s.ok()) s = IdentityFromFlags(&info.identity);
-  info.replace_identity = FLAGS_force;
-  if (s.ok()) s = RequireFlag(FLAGS_output, "output");
-  if (s.ok()) s = CheckWritable(FLAGS_output);
-  if (s.ok() && !FLAGS_report.empty()) s = CheckWritable(FLAGS_report);
+  if (s.ok()) s = TrimOutputFromFlags(&info);
   if (!s.ok()) return Report("mag", s);
 
   // Ceres reports recoverable solver trouble (a rejected step on a degenerate capture) as glog

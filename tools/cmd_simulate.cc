@@ -29,10 +29,7 @@ std::string ScenarioList() {
 }
 
 int RunSimulate(const std::vector<std::string>& positional) {
-  if (!positional.empty()) {
-    return Report("simulate", Status::InvalidInput("unexpected argument '" + positional.front() +
-                                                   "' (options start with --)"));
-  }
+  if (const Status a = NoPositionalArgs(positional); !a.ok()) return Report("simulate", a);
   if (FLAGS_scenario.empty()) {
     return Report("simulate", Status::InvalidInput("missing required option --scenario (one of: " +
                                                    ScenarioList() + ")"));

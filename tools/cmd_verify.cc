@@ -19,10 +19,7 @@ namespace trimlab::tools {
 namespace {
 
 int RunVerify(const std::vector<std::string>& positional) {
-  if (!positional.empty()) {
-    return Report("verify", Status::InvalidInput("unexpected argument '" + positional.front() +
-                                                 "' (options start with --)"));
-  }
+  if (const Status a = NoPositionalArgs(positional); !a.ok()) return Report("verify", a);
   Status s = RequireFlag(FLAGS_blob, "blob");
   if (s.ok() && !FLAGS_filter_params.empty() && FLAGS_trim.empty()) {
     s = Status::InvalidInput("--filter-params needs --trim (the blob is checked against both)");

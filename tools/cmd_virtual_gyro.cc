@@ -22,12 +22,9 @@ namespace trimlab::tools {
 namespace {
 
 int RunVirtualGyro(const std::vector<std::string>& positional) {
-  const std::string input = !FLAGS_input.empty() ? FLAGS_input
-                            : positional.empty()  ? ""
-                                                  : positional.front();
-  if (positional.size() > (FLAGS_input.empty() ? 1u : 0u)) {
-    return Report("virtual-gyro", Status::InvalidInput("unexpected argument '" + positional.back() +
-                                                       "' (options start with --)"));
+  std::string input;
+  if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
+    return Report("virtual-gyro", a);
   }
   Status s = RequireFlag(FLAGS_output, "output");
   if (s.ok() && (!(FLAGS_rate_cutoff_hz >= 0) || !std::isfinite(FLAGS_rate_cutoff_hz))) {

@@ -1,5 +1,8 @@
 #include "common_flags.h"
 
+#include "input.h"
+#include "trimlab/datasets/atomic_file.h"
+
 DEFINE_string(input, "", "input capture (CSV, or HDF5 with .h5/.hdf5)");
 DEFINE_string(output, "", "output file (written atomically: temporary file, then rename)");
 DEFINE_string(report, "", "also write a self-contained HTML report with plots to this path");
@@ -25,6 +28,15 @@ Status IdentityFromFlags(calib::TrimIdentity* identity) {
   calib::TrimIdentity id{FLAGS_device_id, FLAGS_serial};
   TRIMLAB_RETURN_IF_ERROR(calib::CheckTrimIdentity(id, "--device-id", "--serial"));
   *identity = id;
+  return Status::Ok();
+}
+
+Status TrimOutputFromFlags(calib::TrimSectionInfo* info) {
+  TRIMLAB_RETURN_IF_ERROR(IdentityFromFlags(&info->identity));
+  info->replace_identity = FLAGS_force;
+  TRIMLAB_RETURN_IF_ERROR(RequireFlag(FLAGS_output, "output"));
+  TRIMLAB_RETURN_IF_ERROR(CheckWritable(FLAGS_output));
+  if (!FLAGS_report.empty()) TRIMLAB_RETURN_IF_ERROR(CheckWritable(FLAGS_report));
   return Status::Ok();
 }
 

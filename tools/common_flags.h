@@ -24,4 +24,8 @@ namespace trimlab::tools {
 // trim format's character rules (kInvalidInput naming the flag).
 Status IdentityFromFlags(calib::TrimIdentity* identity);
 
+// What a command that writes a trim section checks before its work: the identity flags (and
+// --force, which lets them re-assign the file), --output given and writable, --report writable.
+Status TrimOutputFromFlags(calib::TrimSectionInfo* info);
+
 }  // namespace trimlab::tools

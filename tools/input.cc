@@ -16,6 +16,22 @@ Status RequireFlag(const std::string& value, const std::string& flag) {
   return Status::Ok();
 }
 
+Status InputFromArgs(const std::string& input_flag, const std::vector<std::string>& positional,
+                     std::string* input) {
+  *input = !input_flag.empty() ? input_flag : positional.empty() ? "" : positional.front();
+  if (positional.size() > (input_flag.empty() ? 1u : 0u)) {
+    return Status::InvalidInput("unexpected argument '" + positional.back() +
+                                "' (options start with --)");
+  }
+  return Status::Ok();
+}
+
+Status NoPositionalArgs(const std::vector<std::string>& positional) {
+  if (positional.empty()) return Status::Ok();
+  return Status::InvalidInput("unexpected argument '" + positional.front() +
+                              "' (options start with --)");
+}
+
 Status LoadCapture(const std::string& path, const std::vector<std::string>& columns,
                    const std::string& job, Capture* capture) {
   TRIMLAB_RETURN_IF_ERROR(RequireFlag(path, "input"));

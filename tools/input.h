@@ -16,4 +16,12 @@ Status LoadCapture(const std::string& path, const std::vector<std::string>& colu
 // kInvalidInput when a required flag is empty.
 Status RequireFlag(const std::string& value, const std::string& flag);
 
+// The capture path of a command that reads one: --input, else its one positional argument; any
+// further argument is kInvalidInput ("unexpected argument 'X' (options start with --)").
+Status InputFromArgs(const std::string& input_flag, const std::vector<std::string>& positional,
+                     std::string* input);
+
+// kInvalidInput for a command that takes no positional arguments when it got one.
+Status NoPositionalArgs(const std::vector<std::string>& positional);
+
 }  // namespace trimlab::tools
