@@ -167,8 +167,8 @@ int RunImu(const std::vector<std::string>& positional) {
       {"max_scale_error", FLAGS_max_scale_error},
       {"robust_loss", FLAGS_robust_loss},     {"window_seconds", FLAGS_window_seconds},
       {"min_temp_span", FLAGS_min_temp_span}};
-  // The report first: if it cannot be written, the trim is left untouched.
-  if (!FLAGS_report.empty()) s = WriteFileAtomically(FLAGS_report, html);
+  // The trim and the report in one all-or-nothing write.
+  if (!FLAGS_report.empty()) info.companions.push_back({FLAGS_report, html});
   std::vector<std::string> notes;
   if (s.ok()) s = calib::WriteImuTrim(FLAGS_output, result, options, info, &notes);
   if (!s.ok()) return Report("imu", s);

@@ -137,8 +137,8 @@ int RunMag(const std::vector<std::string>& positional) {
                              {"max_direction_error_deg", FLAGS_max_direction_error},
                              {"max_axis_ratio", FLAGS_max_axis_ratio},
                              {"field_range_ut", {FLAGS_min_field, FLAGS_max_field}}};
-  // The report first: if it cannot be written, the trim is left untouched.
-  if (!FLAGS_report.empty()) s = WriteFileAtomically(FLAGS_report, html);
+  // The trim and the report in one all-or-nothing write.
+  if (!FLAGS_report.empty()) info.companions.push_back({FLAGS_report, html});
   std::vector<std::string> notes;
   if (s.ok()) {
     s = calib::WriteTrimSection(FLAGS_output, "magnetometer", calib::MagTrimSection(result), info,

@@ -567,7 +567,10 @@ Status WriteTrimSections(const std::string& path, const json& sections,
     trim[it.key()] = s;
   }
   trim["tool_version"] = TrimToolVersion();
-  TRIMLAB_RETURN_IF_ERROR(WriteTrimFile(path, trim));
+  TRIMLAB_RETURN_IF_ERROR(ValidateTrim(trim, path).WithPrefix("refusing to write an invalid trim"));
+  std::vector<OutputFile> files = {{path, trim.dump(2) + "\n"}};
+  files.insert(files.end(), info.companions.begin(), info.companions.end());
+  TRIMLAB_RETURN_IF_ERROR(WriteFilesAtomically(files));
   if (notes != nullptr) notes->insert(notes->end(), local.begin(), local.end());
   return Status::Ok();
 }

@@ -187,5 +187,30 @@ TEST(TrimIdentity, WritesKeepRefuseOrReassignTheFile) {
   EXPECT_FALSE(ReadFileToString(path, &text).ok());
 }
 
+// Companion files (the job's report) are written with the trim or not at all: a refused trim
+// write leaves an existing report untouched, an accepted one replaces both.
+TEST(TrimIdentity, CompanionFilesAreWrittenWithTheTrimOrNotAtAll) {
+  const std::string trim = TempPath("companion.json"), report = TempPath("companion.html");
+  std::remove(trim.c_str());
+  ASSERT_TRUE(WriteTrimSection(trim, "magnetometer", Section(1.0), Info("board-1")).ok());
+  ASSERT_TRUE(WriteFileAtomically(report, "old report").ok());
+  TrimSectionInfo other = Info("board-2");
+  other.companions.push_back({report, "new report"});
+  EXPECT_FALSE(WriteTrimSection(trim, "magnetometer", Section(2.0), other).ok());
+  std::string text;
+  ASSERT_TRUE(ReadFileToString(report, &text).ok());
+  EXPECT_EQ(text, "old report");
+  TrimSectionInfo same = Info("board-1");
+  same.companions.push_back({report, "new report"});
+  ASSERT_TRUE(WriteTrimSection(trim, "magnetometer", Section(2.0), same).ok());
+  ASSERT_TRUE(ReadFileToString(report, &text).ok());
+  EXPECT_EQ(text, "new report");
+  json t;
+  ASSERT_TRUE(LoadTrimFile(trim, &t).ok());
+  EXPECT_EQ(t["magnetometer"]["offset"][0], 2.0);
+  std::remove(trim.c_str());
+  std::remove(report.c_str());
+}
+
 }  // namespace
 }  // namespace trimlab::calib

@@ -21,6 +21,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "trimlab/datasets/atomic_file.h"
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/trim.h"
 
@@ -73,6 +74,9 @@ struct TrimSectionInfo {
   bool replace_identity = false;
   TrimProvenance provenance;
   std::string created;  // ISO 8601 UTC time stamp; empty: now
+  // Files written in the same all-or-nothing step as the trim (the job's HTML report): either
+  // the trim and all of these are replaced, or none of them.
+  std::vector<OutputFile> companions;
 };
 
 // Checks given identity strings (the device_id and serial rules of docs/trim-format.md); empty
