@@ -13,8 +13,9 @@ Generated from `trimlab <command> --help` by `scripts/cli-doc.sh`; edit the help
 
 ## Common behaviour
 
-- **Exit codes**: `0` success; `1` the job ran but its result failed a quality check (nothing is
-  written unless `--force`, and then the exit code stays 1); `2` bad input or usage (unreadable or
+- **Exit codes**: `0` success; `1` the job ran but its result failed a quality check (its result
+  file is written only with `--force`, and then the exit code stays 1; an HTML report asked for
+  is written either way, so it shows which check failed); `2` bad input or usage (unreadable or
   malformed file, unknown option, bad value, a capture that cannot support the job).
 - **Errors** name the file, the line where there is one, and the problem, on stderr:
   `trimlab mag: error: cap.csv:17: column 'my': 'abc' is not a number`.

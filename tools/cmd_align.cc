@@ -110,7 +110,14 @@ int RunAlign(const std::vector<std::string>& positional) {
 
   const Status quality = calib::AlignQualityStatus(result);
   if (!quality.ok() && !FLAGS_force) {
-    Info("nothing written (use --force to write ALIGN.json and the report anyway)");
+    // The report shows why the checks failed; ALIGN.json is written only with --force.
+    if (!FLAGS_report.empty()) {
+      s = WriteFileAtomically(FLAGS_report, calib::BuildAlignReport(input, FLAGS_poses, result).ToHtml());
+      if (!s.ok()) return Report("align", s);
+      Info("wrote " + FLAGS_report + "; no ALIGN.json written (use --force to write it anyway)");
+    } else {
+      Info("nothing written (use --force to write ALIGN.json anyway)");
+    }
     return Report("align", quality);
   }
   const nlohmann::json inputs = {{"capture", input},

@@ -150,13 +150,20 @@ int RunImu(const std::vector<std::string>& positional) {
   const Status quality = calib::CalibrateImu(capture, options, &result);
   if (quality.code() == StatusCode::kInvalidInput) return Report("imu", quality);
   PrintResult(result);
-  if (!quality.ok() && !FLAGS_force) {
-    Info("nothing written (use --force to write the trim and report anyway)");
-    return Report("imu", quality);
-  }
   // Render the report before writing anything, so a failure cannot leave half the outputs.
   std::string html;
   if (!FLAGS_report.empty()) html = calib::BuildImuReport(capture, result, options).ToHtml();
+  if (!quality.ok() && !FLAGS_force) {
+    // The report shows why the checks failed; the trim is written only with --force.
+    if (!FLAGS_report.empty()) {
+      const Status w = WriteFileAtomically(FLAGS_report, html);
+      if (!w.ok()) return Report("imu", w);
+      Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
+    } else {
+      Info("nothing written (use --force to write the trim anyway)");
+    }
+    return Report("imu", quality);
+  }
   info.provenance.capture = input;
   info.provenance.options = {
       {"rest_seconds", FLAGS_rest_seconds},   {"gravity", FLAGS_gravity},
@@ -196,7 +203,8 @@ TRIMLAB_REGISTER_COMMAND(
     "matching the next gravity direction; both with 1-sigma values. With --fixture the expected\n"
     "gravity direction of every pose is known and the fixture rotation is estimated as well.\n"
     "Too few poses, no rest, no rotation about an axis or clipped samples exit 2 saying what to\n"
-    "record; a fit failing the plausible ranges exits 1 and writes nothing unless --force.\n"
+    "record; a fit failing the plausible ranges exits 1 and writes only the report (which shows\n"
+    "why) unless --force writes the trim too.\n"
     "The accelerometer and gyroscope sections are merged into TRIM.json (other sections kept).\n"
     "Device identity as for 'trimlab mag': another device's TRIM.json is refused (exit 2, the\n"
     "file untouched) unless --force re-assigns it; without --device-id the file keeps its device,\n"

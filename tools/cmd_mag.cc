@@ -116,13 +116,20 @@ int RunMag(const std::vector<std::string>& positional) {
   PrintResult(result);
 
   const Status quality = calib::MagQualityStatus(result);
-  if (!quality.ok() && !FLAGS_force) {
-    Info("nothing written (use --force to write the trim and report anyway)");
-    return Report("mag", quality);
-  }
   // Render the report before writing anything, so a failure cannot leave half the outputs.
   std::string html;
   if (!FLAGS_report.empty()) html = calib::BuildMagReport(capture, result).ToHtml();
+  if (!quality.ok() && !FLAGS_force) {
+    // The report shows why the checks failed; the trim is written only with --force.
+    if (!FLAGS_report.empty()) {
+      s = WriteFileAtomically(FLAGS_report, html);
+      if (!s.ok()) return Report("mag", s);
+      Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
+    } else {
+      Info("nothing written (use --force to write the trim anyway)");
+    }
+    return Report("mag", quality);
+  }
 
   info.provenance.pipeline = "mag";
   info.provenance.capture = input;
@@ -166,7 +173,8 @@ TRIMLAB_REGISTER_COMMAND(
     "with a robust loss, the parameter covariance, sphere coverage and the predicted heading error.\n"
     "With ax ay az and rest poses it also aligns the magnetometer to the accelerometer frame.\n"
     "Captures that cannot support the model (planar motion, too few samples, ...) exit 2 naming the\n"
-    "missing motion; a fit failing the quality checks exits 1 and writes nothing unless --force.\n"
+    "missing motion; a fit failing the quality checks exits 1 and writes only the report (which\n"
+    "shows why) unless --force writes the trim too.\n"
     "The magnetometer section is merged into TRIM.json (other sections are kept). The trim is\n"
     "for the device named by --device-id/--serial; an existing TRIM.json of another device is\n"
     "refused (exit 2, the file untouched) unless --force re-assigns it. Without --device-id the\n"

@@ -1,6 +1,6 @@
 // trimlab align: a known mounting recovered through the CLI (with a trim), the quality gate
-// (exit 1, nothing written unless --force), and exit 2 for degenerate, malformed or non-static
-// poses without touching the outputs.
+// (exit 1, only the report written unless --force), and exit 2 for degenerate, malformed or
+// non-static poses without touching the outputs.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -131,6 +131,16 @@ TEST(AlignCli, QualityGateExitsOneAndWritesNothingUnlessForced) {
   EXPECT_NE(r.out.find("quality check failed"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("up residual"), std::string::npos) << r.out;
   EXPECT_FALSE(Exists(out));
+  // A report asked for is written even so: it shows the failed check; ALIGN.json is not.
+  const std::string report = TempPath("align_gate.html");
+  std::remove(report.c_str());
+  r = RunCli("align --input " + s.capture + " --poses " + s.poses + " --output " + out +
+             " --report " + report);
+  EXPECT_EQ(r.exit_code, 1) << r.out;
+  EXPECT_FALSE(Exists(out));
+  ASSERT_TRUE(Exists(report));
+  EXPECT_NE(ReadText(report).find("<html"), std::string::npos);
+  std::remove(report.c_str());
   // A looser gate passes.
   r = RunCli("align --input " + s.capture + " --poses " + s.poses + " --output " + out +
              " --max-pose-residual 10 --max-align-sigma 10 --quiet");

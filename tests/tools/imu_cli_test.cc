@@ -110,9 +110,10 @@ TEST(ImuCli, FailedGateExitsOneAndWritesOnlyWithForce) {
   const CliResult r = RunCli(args);
   EXPECT_EQ(r.exit_code, 1) << r.out;
   EXPECT_NE(r.out.find("quality check failed"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("nothing written"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("no trim written"), std::string::npos) << r.out;
   EXPECT_TRUE(ReadText(out).empty());
-  EXPECT_TRUE(ReadText(report).empty());
+  EXPECT_FALSE(ReadText(report).empty());  // the report shows why
+  std::remove(report.c_str());
   const CliResult forced = RunCli(args + " --force");
   EXPECT_EQ(forced.exit_code, 1) << forced.out;
   nlohmann::json trim;

@@ -150,7 +150,7 @@ TEST(MagCli, DegenerateCapturesExitTwoNamingTheMissingMotion) {
   EXPECT_EQ(ReadText(out), keep);
 }
 
-TEST(MagCli, QualityFailureWritesNothingUnlessForced) {
+TEST(MagCli, QualityFailureWritesOnlyTheReportUnlessForced) {
   const std::string cap = SimulatedCapture("mag-tumble", 24, 30.0);
   const std::string out = TempPath("mag_gate.json"), rep = TempPath("mag_gate.html");
   std::remove(out.c_str());
@@ -161,7 +161,14 @@ TEST(MagCli, QualityFailureWritesNothingUnlessForced) {
   EXPECT_EQ(r.exit_code, 1) << r.out;
   EXPECT_NE(r.out.find("quality check failed"), std::string::npos) << r.out;
   EXPECT_FALSE(Exists(out));
-  EXPECT_FALSE(Exists(rep));
+  // The report is written: it shows the failed check.
+  ASSERT_TRUE(Exists(rep));
+  EXPECT_NE(ReadText(rep).find("fit error"), std::string::npos);
+  std::remove(rep.c_str());
+  r = RunCli("mag --input " + cap + " --output " + out + " --max-fit-error 0.05");
+  EXPECT_EQ(r.exit_code, 1) << r.out;
+  EXPECT_NE(r.out.find("nothing written"), std::string::npos) << r.out;
+  EXPECT_FALSE(Exists(out));
   r = RunCli("mag --input " + cap + " --output " + out + " --report " + rep +
              " --max-fit-error 0.05 --force");
   EXPECT_EQ(r.exit_code, 1) << r.out;
