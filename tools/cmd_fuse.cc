@@ -59,6 +59,20 @@ int RunFuse(const std::vector<std::string>& positional) {
     std::vector<std::string> notes;
     if (s.ok()) s = calib::ApplyTrimToCapture(bundle, FLAGS_trim, &capture, &notes);
     for (const auto& n : notes) Info(n);
+    // The device's filter parameters travel in the trim's orientation_filter section; an explicit
+    // --filter-params overrides them.
+    nlohmann::json trim;
+    bool present = false;
+    OrientationFilterParams<double> from_trim;
+    if (s.ok()) s = calib::LoadTrimFile(FLAGS_trim, &trim);
+    if (s.ok()) s = calib::FilterParamsFromTrim(trim, FLAGS_trim, &present, &from_trim);
+    if (s.ok() && present && FLAGS_filter_params.empty()) {
+      params = from_trim;
+      Info("note: filter parameters from the orientation_filter section of " + FLAGS_trim);
+    } else if (s.ok() && present) {
+      Info("note: --filter-params " + FLAGS_filter_params + " overrides the orientation_filter section of " +
+           FLAGS_trim);
+    }
   }
   if (!s.ok()) return Report("fuse", s);
   if (FLAGS_trim.empty()) Info("note: no --trim given: sensors used as recorded");
@@ -193,7 +207,9 @@ TRIMLAB_REGISTER_COMMAND(
     "                    [--filter-params FILTER.json] [--euler ZYX|none] [--offline]\n"
     "                    --output ORIENT.csv\n"
     "Runs the device's orientation filter (estimators/orientation_filter.h, docs/filters.md) over\n"
-    "the capture, one update per sample with dt from the t column. Writes t, qw, qx, qy, qz (sensor\n"
+    "the capture, one update per sample with dt from the t column, with the parameters of\n"
+    "--filter-params, else of the trim's orientation_filter section, else the defaults. Writes\n"
+    "t, qw, qx, qy, qz (sensor\n"
     "to ENU earth), the gyroscope bias estimate (rad/s), the filter flags, the Euler angles in the\n"
     "named order (degrees) and, when the capture has p, the barometric altitude (m).\n"
     "--offline smooths over the whole log instead (post-processing, a reference for tuning): the\n"

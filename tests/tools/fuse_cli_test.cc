@@ -197,6 +197,48 @@ TEST(FuseCli, OfflineSmoothsTheWholeLog) {
   }
 }
 
+// The filter parameters travel in the trim's orientation_filter section: fuse --trim uses them
+// (the same output as passing the FILTER.json explicitly, unlike the defaults), and an explicit
+// --filter-params overrides them.
+TEST(FuseCli, FilterParametersComeFromTheTrimsSection) {
+  std::vector<Eigen::Vector4d> truth;
+  const std::string cap = MotionCapture("fuse_trim_params.csv", &truth);
+  const std::string t0 = TempPath("fuse_trim_plain.json"), t1 = TempPath("fuse_trim_filter.json");
+  WriteText(t0, R"({
+  "format": "trimlab-trim", "version": 1, "device_id": "board-7",
+  "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0",
+  "magnetometer": {
+    "matrix": [1, 0, 0, 0, 1, 0, 0, 0, 1], "offset": [0, 0, 0], "field_strength": 48.5,
+    "calibrated_unit": "uT",
+    "provenance": {"pipeline": "mag", "capture": "cap.csv", "model": "ellipsoid",
+                   "options": {}, "created": "2024-05-01T12:34:56Z", "tool_version": "0.1.0"}}})");
+  const std::string params = TempPath("fuse_trim_params.json");
+  WriteText(params, R"({"format": "trimlab-filter", "version": 1,
+                        "params": {"accel_filter_tau": 0, "accel_noise": 1.0}})");
+  std::remove(t1.c_str());
+  CliResult r = RunCli("export --trim " + t0 + " --filter-params " + params + " --format json --output " + t1);
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  auto quaternions = [&](const std::string& args, const std::string& out) {
+    const CliResult run = RunCli("fuse --input " + cap + " --filter marg " + args + " --output " + out);
+    EXPECT_EQ(run.exit_code, 0) << run.out;
+    Capture c;
+    EXPECT_TRUE(ParseCaptureCsv(ReadText(out), out, CsvReadOptions(), &c).ok());
+    return std::vector<std::vector<double>>{c.Column("qw"), c.Column("qx"), c.Column("qy"), c.Column("qz")};
+  };
+  r = RunCli("fuse --input " + cap + " --filter marg --trim " + t1 + " --output " + TempPath("fuse_trim_a.csv"));
+  EXPECT_NE(r.out.find("orientation_filter section"), std::string::npos) << r.out;
+  const auto from_trim = quaternions("--trim " + t1, TempPath("fuse_trim_a.csv"));
+  const auto explicit_params = quaternions("--trim " + t0 + " --filter-params " + params, TempPath("fuse_trim_b.csv"));
+  const auto defaults = quaternions("--trim " + t0, TempPath("fuse_trim_c.csv"));
+  EXPECT_EQ(from_trim, explicit_params);
+  EXPECT_NE(from_trim, defaults);
+  // An explicit FILTER.json wins over the section (here: the defaults written out).
+  const std::string default_params = TempPath("fuse_trim_defaults.json");
+  WriteText(default_params, R"({"format": "trimlab-filter", "version": 1, "params": {}})");
+  EXPECT_EQ(quaternions("--trim " + t1 + " --filter-params " + default_params, TempPath("fuse_trim_d.csv")),
+            defaults);
+}
+
 TEST(FuseCli, OfflineBadInputIsExit2AndWritesNothing) {
   const std::string out = TempPath("fuse_off_bad_out.csv");
   std::remove(out.c_str());
