@@ -38,6 +38,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -358,21 +359,12 @@ class MagEllipsoidBatchCost : public ceres::CostFunction {
   // residuals; scale: the robust loss scale in units of sigma.
   MagEllipsoidBatchCost(const std::vector<Eigen::Vector3d>* samples, double sigma,
                         RobustKind kind = RobustKind::kNone, double scale = 3.0)
-      : owned_(std::make_unique<MagEllipsoidSamples>(*samples)),
-        samples_(*owned_),
-        inv_sigma_(1.0 / sigma),
-        kind_(kind),
-        scale_(scale) {
-    set_num_residuals(samples_.size());
-    mutable_parameter_block_sizes()->assign({3, 6, 1});
-  }
+      : MagEllipsoidBatchCost(std::make_unique<MagEllipsoidSamples>(*samples), nullptr, sigma, kind,
+                              scale) {}
   // Shares `samples`, which must outlive the cost function.
   MagEllipsoidBatchCost(const MagEllipsoidSamples* samples, double sigma,
                         RobustKind kind = RobustKind::kNone, double scale = 3.0)
-      : samples_(*samples), inv_sigma_(1.0 / sigma), kind_(kind), scale_(scale) {
-    set_num_residuals(samples_.size());
-    mutable_parameter_block_sizes()->assign({3, 6, 1});
-  }
+      : MagEllipsoidBatchCost(nullptr, samples, sigma, kind, scale) {}
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
@@ -414,6 +406,19 @@ class MagEllipsoidBatchCost : public ceres::CostFunction {
   }
 
  private:
+  // Owned samples, or `shared` when given.
+  MagEllipsoidBatchCost(std::unique_ptr<const MagEllipsoidSamples> owned,
+                        const MagEllipsoidSamples* shared, double sigma, RobustKind kind,
+                        double scale)
+      : owned_(std::move(owned)),
+        samples_(shared != nullptr ? *shared : *owned_),
+        inv_sigma_(1.0 / sigma),
+        kind_(kind),
+        scale_(scale) {
+    set_num_residuals(samples_.size());
+    mutable_parameter_block_sizes()->assign({3, 6, 1});
+  }
+
   const std::unique_ptr<const MagEllipsoidSamples> owned_;
   const MagEllipsoidSamples& samples_;
   const double inv_sigma_;
@@ -476,27 +481,13 @@ class MagEllipsoidCompressedCost : public ceres::CostFunction {
   MagEllipsoidCompressedCost(const std::vector<Eigen::Vector3d>* samples, double sigma,
                              RobustKind kind = RobustKind::kNone, double scale = 3.0,
                              double reuse_hessian_decrement = 0.0)
-      : owned_(std::make_unique<MagEllipsoidSamples>(*samples)),
-        samples_(*owned_),
-        inv_sigma_(1.0 / sigma),
-        kind_(kind),
-        scale_(scale),
-        reuse_decrement_(reuse_hessian_decrement) {
-    set_num_residuals(kResiduals);
-    mutable_parameter_block_sizes()->assign({3, 6, 1});
-  }
+      : MagEllipsoidCompressedCost(std::make_unique<MagEllipsoidSamples>(*samples), nullptr, sigma,
+                                   kind, scale, reuse_hessian_decrement) {}
   // Shares `samples`, which must outlive the cost function.
   MagEllipsoidCompressedCost(const MagEllipsoidSamples* samples, double sigma,
                              RobustKind kind = RobustKind::kNone, double scale = 3.0,
                              double reuse_hessian_decrement = 0.0)
-      : samples_(*samples),
-        inv_sigma_(1.0 / sigma),
-        kind_(kind),
-        scale_(scale),
-        reuse_decrement_(reuse_hessian_decrement) {
-    set_num_residuals(kResiduals);
-    mutable_parameter_block_sizes()->assign({3, 6, 1});
-  }
+      : MagEllipsoidCompressedCost(nullptr, samples, sigma, kind, scale, reuse_hessian_decrement) {}
   // Whether the last Jacobian evaluation reused the previous H.
   bool last_reused_hessian() const { return reused_; }
 
@@ -674,6 +665,20 @@ class MagEllipsoidCompressedCost : public ceres::CostFunction {
   }
 
  private:
+  // Owned samples, or `shared` when given.
+  MagEllipsoidCompressedCost(std::unique_ptr<const MagEllipsoidSamples> owned,
+                             const MagEllipsoidSamples* shared, double sigma, RobustKind kind,
+                             double scale, double reuse_hessian_decrement)
+      : owned_(std::move(owned)),
+        samples_(shared != nullptr ? *shared : *owned_),
+        inv_sigma_(1.0 / sigma),
+        kind_(kind),
+        scale_(scale),
+        reuse_decrement_(reuse_hessian_decrement) {
+    set_num_residuals(kResiduals);
+    mutable_parameter_block_sizes()->assign({3, 6, 1});
+  }
+
   const std::unique_ptr<const MagEllipsoidSamples> owned_;
   const MagEllipsoidSamples& samples_;
   const double inv_sigma_;
