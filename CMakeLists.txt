@@ -37,6 +37,8 @@ target_compile_options(trimlab_warnings INTERFACE -Wall -Wextra -Wpedantic -Wno-
                                                   $<$<BOOL:${TRIMLAB_WERROR}>:-Werror>)
 
 include(GNUInstallDirs)
+# The workbench libraries are shared; an installed `trimlab` finds them beside it.
+set(CMAKE_INSTALL_RPATH "$ORIGIN/../${CMAKE_INSTALL_LIBDIR}")
 include(CMakePackageConfigHelpers)
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(TrimlabHelpers)
@@ -69,8 +71,17 @@ if(TRIMLAB_BUILD_BENCH AND TRIMLAB_BUILD_WORKBENCH)
 endif()
 
 # ---- install and package config ---------------------------------------------------------------
+# Three export sets, so a consumer resolves only what it asks for (docs/install.md):
+#   estimators  the header-only runtime: Eigen alone;
+#   problems    Ceres cost functors (an INTERFACE target): Ceres;
+#   workbench   datasets, trim, report, calib and the CLI: shared libraries whose Ceres, glog,
+#               gflags and HDF5 stay private, so a consumer needs only Eigen and nlohmann-json.
 set(TRIMLAB_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/trimlab)
-install(EXPORT trimlabTargets NAMESPACE trimlab:: DESTINATION ${TRIMLAB_CMAKE_DIR})
+install(EXPORT trimlabEstimatorsTargets NAMESPACE trimlab:: DESTINATION ${TRIMLAB_CMAKE_DIR})
+if(TRIMLAB_BUILD_WORKBENCH)
+  install(EXPORT trimlabProblemsTargets NAMESPACE trimlab:: DESTINATION ${TRIMLAB_CMAKE_DIR})
+  install(EXPORT trimlabWorkbenchTargets NAMESPACE trimlab:: DESTINATION ${TRIMLAB_CMAKE_DIR})
+endif()
 configure_package_config_file(cmake/trimlabConfig.cmake.in
                               ${CMAKE_CURRENT_BINARY_DIR}/trimlabConfig.cmake
                               INSTALL_DESTINATION ${TRIMLAB_CMAKE_DIR})

@@ -10,6 +10,8 @@ function(trimlab_add_test_suite)
   target_compile_definitions(${ARG_NAME} PRIVATE
     TRIMLAB_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     TRIMLAB_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  # Shared test helpers (tests/common/: per-test temporary directories).
+  target_include_directories(${ARG_NAME} PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   set_target_properties(${ARG_NAME} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 120 PROPERTIES TIMEOUT 600
                        WORKING_DIRECTORY ${PROJECT_BINARY_DIR})

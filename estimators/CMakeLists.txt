@@ -9,5 +9,5 @@ target_include_directories(trimlab_estimators INTERFACE
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(trimlab_estimators INTERFACE Eigen3::Eigen)
 target_compile_features(trimlab_estimators INTERFACE cxx_std_17)
-install(TARGETS trimlab_estimators EXPORT trimlabTargets)
+install(TARGETS trimlab_estimators EXPORT trimlabEstimatorsTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

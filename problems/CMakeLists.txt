@@ -6,5 +6,5 @@ target_include_directories(trimlab_problems INTERFACE
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(trimlab_problems INTERFACE trimlab::estimators Ceres::ceres)
-install(TARGETS trimlab_problems EXPORT trimlabTargets)
+install(TARGETS trimlab_problems EXPORT trimlabProblemsTargets)
 install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

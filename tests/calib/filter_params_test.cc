@@ -9,6 +9,7 @@
 #include <string>
 
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -60,7 +61,7 @@ TEST(FilterParams, ErrorsNameTheProblem) {
 // The file loader is strict like the trim loader: a syntax error names line and column, and a
 // duplicate key (which JSON libraries resolve silently) is refused.
 TEST(FilterParams, LoaderNamesLineColumnAndDuplicateKeys) {
-  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/filter_params_loader_test.json";
+  const std::string path = trimlab::testing::TempPath("filter_params_loader_test.json");
   OrientationFilterParams<double> p;
   ASSERT_TRUE(WriteFileAtomically(path, "{\"format\": \"trimlab-filter\",\n \"version\": 1,\n"
                                         " \"params\": {\"accel_noise\": 0.4,,}}\n").ok());

@@ -17,6 +17,7 @@
 #include "trimlab/calib/mag_report.h"
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/sim/simulator.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -562,7 +563,7 @@ TEST(MagOutputs, TrimSectionIsAValidTrimAndTheReportHasItsPlots) {
   SensorTrim<double> back;
   ASSERT_TRUE(SensorTrimFromJson(section, "magnetometer", &back).ok());
   EXPECT_LT((back.matrix - r.trim.matrix).norm(), 1e-15);
-  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/mag_calibration_test_trim.json";
+  const std::string path = trimlab::testing::TempPath("mag_calibration_test_trim.json");
   std::remove(path.c_str());
   TrimSectionInfo info;
   info.provenance.pipeline = "mag";

@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -33,7 +34,7 @@ std::string ReadAll(const std::string& path) {
 }
 
 std::string TempDir() {
-  std::string tmpl = std::string(TRIMLAB_BINARY_DIR) + "/report_test.XXXXXX";
+  std::string tmpl = trimlab::testing::TempPath("report_test.XXXXXX");
   const char* dir = mkdtemp(tmpl.data());
   EXPECT_NE(dir, nullptr);
   return dir ? std::string(dir) : std::string();

@@ -16,6 +16,7 @@
 #include <string>
 
 #include "trimlab/calib/trim_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -247,7 +248,7 @@ TEST(TrimExport, CHeaderCompilesAndHoldsTheBlobFloats) {
   std::string header, blob;
   ASSERT_TRUE(TrimToCHeader(t, "T.json", "board_trim", &header, nullptr).ok());
   ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, nullptr).ok());
-  const std::string dir = std::string(TRIMLAB_BINARY_DIR) + "/trim_export_test_c";
+  const std::string dir = trimlab::testing::TempPath("trim_export_test_c");
   ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
   std::ofstream(dir + "/board_trim.h") << header;
   std::ofstream(dir + "/main.c")

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -207,7 +208,7 @@ TEST(TrimFile, Timestamps) {
 }
 
 std::string TempPath(const std::string& name) {
-  return std::string(TRIMLAB_BINARY_DIR) + "/trim_file_test_" + name;
+  return trimlab::testing::TempPath("trim_file_test_" + name);
 }
 
 TEST(TrimFile, WriteSectionsMergeAndRecordProvenance) {

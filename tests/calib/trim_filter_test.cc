@@ -16,6 +16,7 @@
 #include "trimlab/calib/trim_export.h"
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -24,7 +25,7 @@ using nlohmann::json;
 using ParamsD = OrientationFilterParams<double>;
 
 std::string TempPath(const std::string& name) {
-  return std::string(TRIMLAB_BINARY_DIR) + "/trim_filter_test_" + name;
+  return trimlab::testing::TempPath("trim_filter_test_" + name);
 }
 
 // Tuned values, none of them a float and none at its default.
@@ -272,7 +273,7 @@ TEST(TrimFilter, CHeaderHoldsTheBlobParameters) {
   ASSERT_TRUE(TrimToCHeader(t, "T.json", "board_trim", &header, nullptr).ok());
   ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, nullptr).ok());
   EXPECT_NE(header.find("float mag_rejection_factor;  /* 1 */"), std::string::npos) << header;
-  const std::string dir = std::string(TRIMLAB_BINARY_DIR) + "/trim_filter_test_c";
+  const std::string dir = trimlab::testing::TempPath("trim_filter_test_c");
   ASSERT_EQ(std::system(("mkdir -p " + dir).c_str()), 0);
   std::ofstream(dir + "/board_trim.h") << header;
   std::string main_c =

@@ -9,6 +9,7 @@
 
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab::calib {
 namespace {
@@ -16,7 +17,7 @@ namespace {
 using nlohmann::json;
 
 std::string TempPath(const std::string& name) {
-  return std::string(TRIMLAB_BINARY_DIR) + "/trim_identity_test_" + name;
+  return trimlab::testing::TempPath("trim_identity_test_" + name);
 }
 
 json Section(double offset_x) {

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "trimlab/datasets/atomic_file.h"
+#include "common/temp_dir.h"
 
 namespace trimlab {
 namespace {
@@ -139,7 +140,7 @@ TEST(CsvReader, StreamsAcrossChunkBoundaries) {
             std::to_string(i) + "\n";
   }
   ASSERT_GT(text.size(), size_t(2) << 20);
-  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/csv_stream_test.csv";
+  const std::string path = trimlab::testing::TempPath("csv_stream_test.csv");
   ASSERT_TRUE(WriteFileAtomically(path, text).ok());
   Capture cap;
   ASSERT_TRUE(ReadCaptureCsv(path, {}, &cap).ok());
@@ -174,10 +175,10 @@ TEST(CsvWriter, RoundTripsEveryDoubleExactly) {
 }
 
 TEST(AtomicFile, FailedWriteLeavesExistingFileUntouched) {
-  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/atomic_test.txt";
+  const std::string path = trimlab::testing::TempPath("atomic_test.txt");
   ASSERT_TRUE(WriteFileAtomically(path, "first").ok());
   EXPECT_FALSE(WriteFileAtomically("/nonexistent-dir/x.txt", "second").ok());
-  EXPECT_FALSE(WriteFileAtomically(std::string(TRIMLAB_BINARY_DIR), "second").ok());
+  EXPECT_FALSE(WriteFileAtomically(trimlab::testing::TestTempDir(), "second").ok());
   std::string content;
   ASSERT_TRUE(ReadFileToString(path, &content).ok());
   EXPECT_EQ(content, "first");
@@ -190,7 +191,7 @@ TEST(AtomicFile, FailedWriteLeavesExistingFileUntouched) {
 // A capture this process read is never replaced by an output (an output path mistyped as the
 // input), nor is a read-only file or a file in a directory without write bits, even for root.
 TEST(AtomicFile, RefusesToReplaceAnInputCaptureOrAReadOnlyFile) {
-  const std::string dir = std::string(TRIMLAB_BINARY_DIR);
+  const std::string dir = trimlab::testing::TestTempDir();
   const std::string capture = dir + "/atomic_input_capture.csv";
   const std::string text = "t,mx,my,mz\n0,1,2,3\n0.01,1,2,3\n";
   ASSERT_TRUE(WriteFileAtomically(capture, text).ok());

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include "common/temp_dir.h"
 
 namespace trimlab {
 namespace {
@@ -21,7 +22,7 @@ void WriteMatrix(hid_t file, const char* name, const std::vector<double>& data, 
 }
 
 std::string MakeFile(const std::string& name, bool with_rate, bool with_nan_in_acc) {
-  const std::string path = std::string(TRIMLAB_BINARY_DIR) + "/" + name;
+  const std::string path = trimlab::testing::TempPath(name);
   hid_t file = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   const hsize_t n = 50;
   std::vector<double> acc(n * 3), gyr(n * 3), quat(n * 4), move(n);
@@ -77,7 +78,7 @@ TEST(Hdf5Reader, ErrorsNameTheProblem) {
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("imu_acc"), std::string::npos) << s.message();
 
-  const std::string text = std::string(TRIMLAB_BINARY_DIR) + "/not_hdf5.h5";
+  const std::string text = trimlab::testing::TempPath("not_hdf5.h5");
   FILE* f = std::fopen(text.c_str(), "w");
   std::fputs("t,ax\n0,1\n", f);
   std::fclose(f);

@@ -8,6 +8,8 @@
 #include <sstream>
 #include <string>
 
+#include "common/temp_dir.h"
+
 namespace trimlab::testing {
 
 struct CliResult {
@@ -27,10 +29,6 @@ inline CliResult RunCli(const std::string& args) {
   const int status = pclose(p);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   return r;
-}
-
-inline std::string TempPath(const std::string& name) {
-  return std::string(TRIMLAB_BINARY_DIR) + "/cli_test_" + name;
 }
 
 inline void WriteText(const std::string& path, const std::string& text) {

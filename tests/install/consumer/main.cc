@@ -3,10 +3,8 @@
 #include <cstdio>
 
 #include "trimlab/estimators/trim.h"
-#ifdef WITH_WORKBENCH
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/csv.h"
-#endif
 
 int main() {
   trimlab::SensorTrim<float> trim;
@@ -15,13 +13,11 @@ int main() {
   trim.matrix = 2.0f * Eigen::Matrix3f::Identity();
   const Eigen::Vector3f c = trim.Apply(Eigen::Vector3f(2, 3, 4));
   if (std::fabs(c.x() - 2.0f) > 1e-6f) return 1;
-#ifdef WITH_WORKBENCH
   trimlab::Capture cap;
   if (!trimlab::ParseCaptureCsv("t,ax\n0,1\n1,2\n", "inline", {}, &cap).ok()) return 2;
   if (cap.num_samples() != 2) return 3;
   const auto doc = trimlab::calib::NewTrim();
   if (!trimlab::calib::ValidateTrim(doc, "inline").ok()) return 4;
-#endif
   std::printf("consumer ok\n");
   return 0;
 }
