@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install-deps.sh
-scripts/build.sh build Release
+# Only the CLI: the tests and benchmarks are built by scripts/test.sh.
+TRIMLAB_TARGETS=trimlab scripts/build.sh build Release
 out=demo-out
 mkdir -p "$out"
 rm -f "$out/trim.json"

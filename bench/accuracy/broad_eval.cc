@@ -323,6 +323,7 @@ int main(int argc, char** argv) {
   std::printf("\n%-14s %3s | %20s | %7s", "group", "n", "9D total head  incl", "6D incl");
   if (offline) std::printf(" | %20s | %7s", "offline 9D tot head incl", "6D incl");
   std::printf("\n");
+  double all_9d_total = -1, all_6d_inclination = -1;
   for (const char* group : {"undisturbed", "disturbed", "all_trials"}) {
     Errors sum{0, 0, 0}, sum_off{0, 0, 0};
     double imu_incl = 0, imu_incl_off = 0;
@@ -349,6 +350,10 @@ int main(int argc, char** argv) {
       ++count;
     }
     if (count == 0) continue;
+    if (std::string(group) == "all_trials") {
+      all_9d_total = sum.total / count;
+      all_6d_inclination = imu_incl / count;
+    }
     std::printf("%-14s %3d | %6.2f %6.2f %6.2f | %7.2f", group, count, sum.total / count,
                 sum.heading / count, sum.inclination / count, imu_incl / count);
     if (offline) {
@@ -364,7 +369,15 @@ int main(int argc, char** argv) {
                 1e9 * g_smoother_seconds[0] / g_smoother_samples[0],
                 1e9 * g_smoother_seconds[1] / g_smoother_samples[1]);
   }
-  std::printf("\nVQF 2.1.1 defaults on the same 15 trials (issue 6): 9D total undisturbed 1.93, "
-              "disturbed 3.33, all 2.58; 6D inclination 0.77 (deg)\n");
-  return 0;
+  // Goal: at least as accurate as VQF 2.1.1 with its defaults on the same 15 trials (published
+  // figures: 9D total undisturbed 1.93, disturbed 3.33, all 2.58 deg; 6D inclination 0.77 deg).
+  // Defined on the whole set only; a --trials selection just prints.
+  constexpr double kVqf9dAll = 2.58, kVqf6dInclination = 0.77;
+  std::printf("\nVQF 2.1.1 defaults on the same 15 trials: 9D total undisturbed 1.93, "
+              "disturbed 3.33, all %.2f; 6D inclination %.2f (deg)\n", kVqf9dAll, kVqf6dInclination);
+  if (!FLAGS_trials.empty() || rows.size() < 15) return 0;
+  const bool met = all_9d_total <= kVqf9dAll && all_6d_inclination <= kVqf6dInclination;
+  std::printf("goal (9D total <= %.2f and 6D inclination <= %.2f deg over all trials): %s\n",
+              kVqf9dAll, kVqf6dInclination, met ? "met" : "NOT met");
+  return met ? 0 : 1;
 }

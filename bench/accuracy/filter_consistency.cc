@@ -25,7 +25,7 @@
 #include <Eigen/Cholesky>
 #include <gflags/gflags.h>
 
-#include "../tests/estimators/orientation_motion.h"
+#include "estimators/orientation_motion.h"
 #include "trimlab/estimators/orientation_filter.h"
 
 DEFINE_int32(runs, 200, "Monte Carlo runs");
@@ -140,6 +140,7 @@ int main(int argc, char** argv) {
   std::printf("%-12s %3s %17s |", "block", "k", "95% band");
   for (size_t j = 0; j < nc; ++j) std::printf(" %5.0fs", checkpoints[j] / FLAGS_rate);
   std::printf(" | in band  mean\n");
+  std::vector<std::string> failed;
   for (const Block& b : blocks) {
     const double dof = static_cast<double>(b.dof) * runs;
     const double lo = ChiSquareQuantile(0.025, dof) / runs;
@@ -154,6 +155,15 @@ int main(int argc, char** argv) {
       std::printf(" %6.3f", m);
     }
     std::printf(" | %3d/%zu  %5.3f\n", in, nc, mean);
+    // Goal per block: most checkpoints inside the 95 % band (a consistent filter has about 95 %)
+    // and the time-averaged mean NEES within 20 % of the block's dimension.
+    const bool block_ok = in >= static_cast<int>(std::ceil(0.75 * static_cast<double>(nc))) &&
+                          mean >= 0.8 * b.dof && mean <= 1.2 * b.dof;
+    if (!block_ok) failed.push_back(b.name);
   }
-  return 0;
+  std::printf("\ngoal (every block: >= 75 %% of checkpoints in the 95 %% band, mean NEES within "
+              "20 %% of k): %s", failed.empty() ? "met\n" : "NOT met:");
+  for (const std::string& f : failed) std::printf(" %s;", f.c_str());
+  if (!failed.empty()) std::printf("\n");
+  return failed.empty() ? 0 : 1;
 }
