@@ -549,6 +549,8 @@ Status WriteTrimSections(const std::string& path, const json& sections,
     if (!it.value().is_object()) return Bad(path + ": " + it.key(), "a section must be an object");
   }
   const std::string created = info.created.empty() ? TrimTimestampNow() : info.created;
+  FileLock lock;  // held across read, merge and rename: concurrent merges keep every section
+  TRIMLAB_RETURN_IF_ERROR(lock.Acquire(path));
   json trim;
   bool existing = false;
   TRIMLAB_RETURN_IF_ERROR(ReadTrimForMerge(path, created, &trim, &existing));

@@ -1,7 +1,10 @@
 #include "trimlab/datasets/sim/motion.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
+#include <limits>
 #include <string>
 
 #include "trimlab/datasets/sim/simulator.h"
@@ -51,6 +54,73 @@ void StandardBasis(double u, double b[4], double ddb[4]) {
 double AngleBetween(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
+
+// Unit vectors in a uniform grid of cells over the cube [-1, 1]^3, answering "smallest angle from
+// `h` to any stored vector" exactly as a scan of all of them would, in time that does not grow
+// with their number (the tumble's waypoints are scored against every direction visited so far).
+class DirectionIndex {
+ public:
+  DirectionIndex() : cells_(kCells * kCells * kCells) {}
+
+  void Add(const Eigen::Vector3d& v) {
+    points_.push_back(v);
+    const auto c = CellOf(v);
+    cells_[Flat(c[0], c[1], c[2])].push_back(points_.size() - 1);
+  }
+
+  // min over stored v of AngleBetween(h, v), at most pi.
+  double MinAngle(const Eigen::Vector3d& h) const {
+    double best = kPi, best_chord = std::numeric_limits<double>::infinity();
+    auto consider = [&](const Eigen::Vector3d& v) {
+      best = std::min(best, AngleBetween(h, v));
+      best_chord = std::min(best_chord, (h - v).norm());
+    };
+    if (points_.size() < kScanBelow) {
+      for (const auto& v : points_) consider(v);
+      return best;
+    }
+    const auto c = CellOf(h);
+    for (int r = 0; r < kCells; ++r) {
+      VisitRing(c, r, [&](size_t cell) {
+        for (size_t i : cells_[cell]) consider(points_[i]);
+      });
+      // Every vector not yet seen lies at least r cells away: farther than the nearest (the
+      // margin covers rounding; the angle grows with the chord between unit vectors).
+      if (r * kCellSize > best_chord + 1e-7) break;
+    }
+    return best;
+  }
+
+ private:
+  static constexpr int kCells = 16;
+  static constexpr double kCellSize = 2.0 / kCells;
+  static constexpr size_t kScanBelow = 256;
+
+  static std::array<int, 3> CellOf(const Eigen::Vector3d& v) {
+    std::array<int, 3> c;
+    for (int i = 0; i < 3; ++i) {
+      c[i] = std::clamp(static_cast<int>(std::floor((v[i] + 1.0) / kCellSize)), 0, kCells - 1);
+    }
+    return c;
+  }
+  static size_t Flat(int x, int y, int z) { return (size_t(x) * kCells + y) * kCells + z; }
+
+  // Calls visit(cell) for each cell at Chebyshev distance exactly r from c.
+  template <typename Visit>
+  static void VisitRing(const std::array<int, 3>& c, int r, Visit visit) {
+    for (int x = std::max(0, c[0] - r); x <= std::min(kCells - 1, c[0] + r); ++x) {
+      for (int y = std::max(0, c[1] - r); y <= std::min(kCells - 1, c[1] + r); ++y) {
+        for (int z = std::max(0, c[2] - r); z <= std::min(kCells - 1, c[2] + r); ++z) {
+          const int d = std::max({std::abs(x - c[0]), std::abs(y - c[1]), std::abs(z - c[2])});
+          if (d == r) visit(Flat(x, y, z));
+        }
+      }
+    }
+  }
+
+  std::vector<Eigen::Vector3d> points_;
+  std::vector<std::vector<size_t>> cells_;
+};
 
 // Level orientation with a random heading and a small random tilt (up to 5 degrees): a device
 // put down on a table.
@@ -204,7 +274,8 @@ Status MotionProfile::Build(const MotionConfig& config, const Eigen::Vector3d& f
   const Eigen::Vector3d cap_center = q.conjugate() * field_dir;
   const double cap = config.coverage_cap_deg * kDeg;
   const double cap_limit = cap - kCapMarginDeg * kDeg;
-  std::vector<Eigen::Vector3d> visited = {cap_center};
+  DirectionIndex visited;
+  visited.Add(cap_center);
   Eigen::Vector3d axis_prev = rng->UnitVector();
   double planar_sign = 1.0;
 
@@ -237,8 +308,7 @@ Status MotionProfile::Build(const MotionConfig& config, const Eigen::Vector3d& f
         closest_axis = axis;
       }
       if (config.coverage_cap_deg < 180.0 && from_center > cap_limit) continue;
-      double score = kPi;
-      for (const auto& v : visited) score = std::min(score, AngleBetween(h, v));
+      const double score = visited.MinAngle(h);
       if (score > best_score) {
         best_score = score;
         best = qc;
@@ -259,7 +329,7 @@ Status MotionProfile::Build(const MotionConfig& config, const Eigen::Vector3d& f
       }
     }
     axis_prev = best_axis;
-    if (tumble) visited.push_back(best.conjugate() * field_dir);
+    if (tumble) visited.Add(best.conjugate() * field_dir);
     return best;
   };
 

@@ -1,5 +1,6 @@
 #include "trimlab/datasets/csv.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -14,6 +15,7 @@ namespace {
 
 constexpr size_t kChunkBytes = 1 << 20;
 constexpr size_t kMaxLineBytes = 1 << 16;
+constexpr size_t kMaxReservedValues = size_t(1) << 24;  // reserved ahead over all columns (128 MB)
 
 enum class RangeKind { kNone, kTime, kAxis, kTemp, kPressure };
 
@@ -132,7 +134,11 @@ class CsvParser {
       kinds_[c] = RangeOf(names_[c]);
       if (names_[c] == "t") time_col_ = static_cast<int>(c);
     }
-    for (auto& v : values_) v.reserve(reserve_);
+    // The size estimate comes from the file, not its content: bound what it may reserve (a
+    // sparse file of many GB with a wide header must fail on its content, not on allocation).
+    const size_t per_column = std::min(reserve_, kMaxReservedValues / names_.size());
+    for (auto& v : values_) v.reserve(per_column);
+    TRIMLAB_RETURN_IF_ERROR(CheckTriadUnits(line_no));
     // Missing required columns are reported against the header line.
     std::string missing;
     for (const auto& r : options_.required_columns) {
@@ -145,6 +151,32 @@ class CsvParser {
       for (const auto& n : names_) have += " " + n;
       return Error(line_no, "missing column " + missing + " needed by this job (header has:" +
                                 have + ")");
+    }
+    return Status::Ok();
+  }
+
+  // The three axes of one sensor (ax ay az, gx gy gz, mx my mz) must share one unit.
+  Status CheckTriadUnits(size_t line_no) const {
+    for (const char sensor : {'a', 'g', 'm'}) {
+      std::string first_name, first_unit, listing;
+      bool mixed = false;
+      for (size_t c = 0; c < names_.size(); ++c) {
+        const std::string& n = names_[c];
+        if (n.size() != 2 || n[0] != sensor || kinds_[c] != RangeKind::kAxis) continue;
+        const std::string unit = units_[c].empty() ? Capture::DefaultUnit(n) : units_[c];
+        listing += (listing.empty() ? "" : ", ") + n + "[" + unit + "]";
+        if (first_name.empty()) {
+          first_name = n;
+          first_unit = unit;
+        } else if (unit != first_unit) {
+          mixed = true;
+        }
+      }
+      if (mixed) {
+        return Error(line_no, "the axes of one sensor are in different units (" +
+                                  Printable(listing) +
+                                  "): convert them to one unit before calibrating");
+      }
     }
     return Status::Ok();
   }

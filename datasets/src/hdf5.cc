@@ -77,6 +77,7 @@ bool IsNumericDataset(hid_t file, const std::string& name) {
 }  // namespace
 
 Status ReadCaptureHdf5(const std::string& path, Capture* capture) {
+  TRIMLAB_RETURN_IF_ERROR(CheckRegularInputFile(path));  // a FIFO would block H5Fis_hdf5
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // errors come back as Status, not printed
   if (H5Fis_hdf5(path.c_str()) <= 0) {
     return Status::InvalidInput(path + ": not an HDF5 file (or cannot be opened)");

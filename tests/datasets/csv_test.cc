@@ -3,13 +3,21 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <random>
 
+#include <dirent.h>
+#include <signal.h>
+#include <sys/file.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <string>
+#include <vector>
 
 #include "trimlab/datasets/atomic_file.h"
 #include "common/temp_dir.h"
@@ -230,6 +238,180 @@ TEST(AtomicFile, RefusesToReplaceAnInputCaptureOrAReadOnlyFile) {
   rmdir(locked_dir.c_str());
   chmod(locked.c_str(), 0644);
   for (const auto& p : {capture, other, link, locked}) std::remove(p.c_str());
+}
+
+
+TEST(CsvReader, AxesOfOneSensorInDifferentUnitsAreRefused) {
+  ExpectError("t,mx[uT],my[gauss],mz[counts]\n0,1,2,3\n0.01,1,2,3\n", "cap.csv:1",
+              "mx[uT], my[gauss], mz[counts]");
+  ExpectError("t,ax,ay[counts],az\n0,1,2,3\n0.01,1,2,3\n", "cap.csv:1", "different units");
+  // One unit for the three axes, written or default, is fine.
+  Capture cap;
+  EXPECT_TRUE(Parse("t,mx[gauss],my[gauss],mz[gauss],ax,ay[m/s^2],az\n0,1,2,3,0,0,9.8\n"
+                    "0.01,1,2,3,0,0,9.8\n", &cap).ok());
+}
+
+TEST(CsvReader, HugeSparseFileWithAWideHeaderIsAClearError) {
+  const std::string path = testing::TempPath("sparse.csv");
+  std::string header = "t";
+  for (int c = 0; c < 5000; ++c) header += ",c" + std::to_string(c);
+  header += "\n";
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << header;
+  }
+  // 64 GB, all of it a hole after the header: the reader must not reserve from the size.
+  if (truncate(path.c_str(), off_t(64) << 30) != 0) GTEST_SKIP() << "no sparse files here";
+  Capture cap;
+  const Status s = ReadCaptureCsv(path, CsvReadOptions(), &cap);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find(path + ":2:"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("NUL"), std::string::npos) << s.message();
+}
+
+// ---- Outputs that lose nothing --------------------------------------------------------------
+
+std::vector<std::string> Entries(const std::string& dir) {
+  std::vector<std::string> names;
+  if (DIR* d = opendir(dir.c_str())) {
+    while (const dirent* e = readdir(d)) {
+      const std::string n = e->d_name;
+      if (n != "." && n != "..") names.push_back(n);
+    }
+    closedir(d);
+  }
+  return names;
+}
+
+std::string Slurp(const std::string& path) {
+  std::string content;
+  EXPECT_TRUE(ReadFileToString(path, &content).ok()) << path;
+  return content;
+}
+
+TEST(AtomicFile, NeverWritesThroughASymbolicLink) {
+  const std::string target = testing::TempPath("precious.txt");
+  const std::string link = testing::TempPath("out.txt");
+  ASSERT_TRUE(WriteFileAtomically(target, "keep").ok());
+  ASSERT_EQ(symlink(target.c_str(), link.c_str()), 0);
+  const Status s = WriteFileAtomically(link, "lost");
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find("symbolic link"), std::string::npos) << s.message();
+  EXPECT_EQ(Slurp(target), "keep");
+  struct stat st;
+  ASSERT_EQ(lstat(link.c_str(), &st), 0);
+  EXPECT_TRUE(S_ISLNK(st.st_mode));
+  // A dangling link (a planted name for a file that does not exist yet) too.
+  const std::string dangling = testing::TempPath("dangling.txt");
+  ASSERT_EQ(symlink(testing::TempPath("would_be_created").c_str(), dangling.c_str()), 0);
+  EXPECT_FALSE(WriteFileAtomically(dangling, "x").ok());
+  EXPECT_NE(access(testing::TempPath("would_be_created").c_str(), F_OK), 0);
+}
+
+TEST(AtomicFile, OneFileNamedTwiceInOneWriteIsRefused) {
+  const std::string a = testing::TempPath("a.txt");
+  ASSERT_TRUE(WriteFileAtomically(a, "old").ok());
+  const Status s = WriteFilesAtomically({{a, "one"}, {testing::TestTempDir() + "/./a.txt", "two"}});
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("named twice"), std::string::npos) << s.message();
+  EXPECT_EQ(Slurp(a), "old");
+  // Also when the file does not exist yet (normalised paths).
+  const std::string b = testing::TempPath("b.txt");
+  EXPECT_FALSE(WriteFilesAtomically({{b, "one"}, {testing::TestTempDir() + "//b.txt", "two"}}).ok());
+  EXPECT_NE(access(b.c_str(), F_OK), 0);
+}
+
+TEST(AtomicFile, RunBookkeepingRefusesAnOutputThatIsAnInputOrAnotherOutput) {
+  trimlab::testing::ResetRun();
+  BeginRun();
+  const std::string in = testing::TempPath("trim.json");
+  const std::string link = testing::TempPath("trim_link.json");
+  ASSERT_TRUE(WriteFileAtomically(in, "{}").ok());
+  ASSERT_EQ(symlink(in.c_str(), link.c_str()), 0);
+  ASSERT_TRUE(RegisterInput(link, "--trim").ok());
+  Status s = ClaimOutput(in, "--output");
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("--trim"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("--output"), std::string::npos) << s.message();
+  const std::string out = testing::TempPath("new.csv");
+  ASSERT_TRUE(ClaimOutput(out, "--output").ok());
+  s = ClaimOutput(testing::TestTempDir() + "/../" + testing::TestTempDir().substr(
+                      testing::TestTempDir().find_last_of('/') + 1) + "/new.csv", "--report");
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("each output needs its own file"), std::string::npos) << s.message();
+  // A file read during the run is an input unless it is a claimed output (a merge target).
+  const std::string read = testing::TempPath("read.json");
+  ASSERT_TRUE(WriteFileAtomically(read, "{}").ok());
+  Slurp(read);
+  EXPECT_FALSE(WriteFileAtomically(read, "x").ok());
+  const std::string merged = testing::TempPath("merged.json");
+  ASSERT_TRUE(WriteFileAtomically(merged, "{}").ok());
+  ASSERT_TRUE(ClaimOutput(merged, "--output").ok());
+  Slurp(merged);
+  EXPECT_TRUE(WriteFileAtomically(merged, "{\"a\": 1}").ok());
+  trimlab::testing::ResetRun();
+}
+
+TEST(AtomicFile, SignalDuringTheWriteRemovesTheTemporaryFile) {
+  const std::string dir = testing::TempPath("sig");
+  ASSERT_EQ(mkdir(dir.c_str(), 0755), 0);
+  const std::string target = dir + "/out.csv";
+  ASSERT_TRUE(WriteFileAtomically(target, "old").ok());
+  for (int sig : {SIGTERM, SIGINT}) {
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      static int raise_sig;
+      raise_sig = sig;
+      trimlab::testing::SetAfterTemporaryHook([] { raise(raise_sig); });
+      (void)WriteFilesAtomically({{target, "new"}, {dir + "/second.json", "{}"}});
+      _exit(0);  // not reached: the signal ends the process
+    }
+    int status = 0;
+    ASSERT_EQ(waitpid(pid, &status, 0), pid);
+    ASSERT_TRUE(WIFSIGNALED(status)) << status;
+    EXPECT_EQ(WTERMSIG(status), sig);
+    EXPECT_EQ(Entries(dir), std::vector<std::string>{"out.csv"});
+    EXPECT_EQ(Slurp(target), "old");
+  }
+}
+
+TEST(FileLock, SerialisesReadModifyWriteAcrossProcesses) {
+  const std::string path = testing::TempPath("counter.txt");
+  ASSERT_TRUE(WriteFileAtomically(path, "").ok());
+  constexpr int kRounds = 20, kAppends = 10;
+  for (int round = 0; round < kRounds; ++round) {
+    pid_t pids[2];
+    for (int who = 0; who < 2; ++who) {
+      pids[who] = fork();
+      ASSERT_GE(pids[who], 0);
+      if (pids[who] == 0) {
+        for (int i = 0; i < kAppends; ++i) {
+          FileLock lock;
+          if (!lock.Acquire(path).ok()) _exit(3);
+          std::string text;
+          if (!ReadFileToString(path, &text).ok()) _exit(4);
+          text += std::string(1, char('a' + who)) + std::to_string(i) + "\n";
+          if (!WriteFileAtomically(path, text).ok()) _exit(5);
+        }
+        _exit(0);
+      }
+    }
+    for (pid_t pid : pids) {
+      int status = 0;
+      ASSERT_EQ(waitpid(pid, &status, 0), pid);
+      ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+    }
+    const std::string text = Slurp(path);
+    const size_t lines = std::count(text.begin(), text.end(), '\n');
+    ASSERT_EQ(lines, size_t(2 * kAppends * (round + 1))) << "round " << round;
+  }
+  // The lock file is beside the target; a symbolic link there is refused.
+  const std::string other = testing::TempPath("other.txt");
+  ASSERT_EQ(symlink(testing::TempPath("elsewhere").c_str(), (other + ".lock").c_str()), 0);
+  FileLock lock;
+  EXPECT_FALSE(lock.Acquire(other).ok());
 }
 
 }  // namespace

@@ -4,8 +4,11 @@
 #include <gtest/gtest.h>
 #include <hdf5.h>
 
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstdio>
+
 #include "common/temp_dir.h"
 
 namespace trimlab {
@@ -86,6 +89,21 @@ TEST(Hdf5Reader, ErrorsNameTheProblem) {
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("not an HDF5 file"), std::string::npos) << s.message();
   for (const auto& p : {no_rate, nan, text}) std::remove(p.c_str());
+}
+
+
+TEST(Hdf5Reader, FifoAndDirectoryAreRefusedWithoutOpening) {
+  // Opening a FIFO for reading would block until a writer comes; the reader checks first.
+  const std::string fifo = trimlab::testing::TempPath("x.h5");
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
+  Capture cap;
+  Status s = ReadCaptureHdf5(fifo, &cap);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find(fifo + ": is a device, FIFO or socket"), std::string::npos)
+      << s.message();
+  s = ReadCaptureHdf5(trimlab::testing::TestTempDir(), &cap);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("is a directory"), std::string::npos) << s.message();
 }
 
 }  // namespace
