@@ -15,7 +15,7 @@
 DEFINE_string(scenario, "", "scenario name (see the list below)");
 DEFINE_string(truth, "", "also write the ground truth (parameters, true trim) as JSON to this path");
 DEFINE_double(duration, 0.0,
-              "capture length in seconds (0: the scenario's default; not for the pose scenarios, "
+              "capture length in seconds (not given: the scenario's default; not for the pose scenarios, "
               "whose length follows from their poses)");
 DEFINE_double(rate, 0.0, "sample rate in Hz (0: the scenario's default; noise densities are kept)");
 
@@ -39,7 +39,7 @@ int RunSimulate(const std::vector<std::string>& positional) {
   sim::SimConfig config;
   s = sim::ScenarioConfig(FLAGS_scenario, FLAGS_seed, &config);
   if (!s.ok()) return Report("simulate", s);
-  if (FLAGS_duration != 0.0) {
+  if (FLAGS_duration != 0.0 || !gflags::GetCommandLineFlagInfoOrDie("duration").is_default) {
     if (!(FLAGS_duration > 0.0) || !std::isfinite(FLAGS_duration)) {
       return Report("simulate", Status::InvalidInput("--duration must be a positive number of seconds"));
     }
@@ -57,7 +57,7 @@ int RunSimulate(const std::vector<std::string>& positional) {
     }
     config.motion.rate_hz = FLAGS_rate;
   }
-  s = CheckWritable(FLAGS_output);
+  s = CheckOutput(FLAGS_output);
   if (s.ok() && !FLAGS_truth.empty()) s = CheckWritable(FLAGS_truth);
   if (!s.ok()) return Report("simulate", s);
 
@@ -65,10 +65,12 @@ int RunSimulate(const std::vector<std::string>& positional) {
   sim::SimTruth truth;
   s = sim::Simulate(config, &capture, &truth);
   if (!s.ok()) return Report("simulate", s);
-  // Both files land together or neither does.
-  std::vector<OutputFile> files = {{FLAGS_output, FormatCaptureCsv(capture)}};
+  // Both files land together or neither does (with --output -, the truth file first).
+  std::vector<OutputFile> files;
+  if (FLAGS_output != "-") files.push_back({FLAGS_output, FormatCaptureCsv(capture)});
   if (!FLAGS_truth.empty()) files.push_back({FLAGS_truth, truth.ToJson().dump(2) + "\n"});
-  s = WriteFilesAtomically(files);
+  if (!files.empty()) s = WriteFilesAtomically(files);
+  if (s.ok() && FLAGS_output == "-") s = WriteOutput("-", FormatCaptureCsv(capture));
   if (!s.ok()) return Report("simulate", s);
   Info(capture.Summary());
   return kExitOk;

@@ -4,11 +4,14 @@
 
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <set>
 #include <sstream>
 
 #include <gflags/gflags.h>
 
 #include "common_flags.h"
+#include "trimlab/datasets/atomic_file.h"
 
 namespace trimlab::tools {
 namespace {
@@ -39,6 +42,38 @@ bool Accepts(const Command& command, const gflags::CommandLineFlagInfo& info) {
   return false;
 }
 
+// The shortest text that reads back as the same double ("0.1", not "0.10000000000000001").
+std::string ShortestDouble(const std::string& text) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (end == text.c_str() || *end != '\0') return text;
+  char buf[40];
+  for (int digits = 1; digits <= 17; ++digits) {
+    std::snprintf(buf, sizeof buf, "%.*g", digits, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  return buf;
+}
+
+// The flag `body` ("--body" as typed) names, resolved for `command`: "no" prefixes negate
+// booleans.
+Status ResolveFlag(const Command& command, const std::string& body, bool has_value,
+                   std::string* name, gflags::CommandLineFlagInfo* info, bool* negated) {
+  *name = ToFlagName(body);
+  *negated = false;
+  if (gflags::GetCommandLineFlagInfo(name->c_str(), info) && Accepts(command, *info)) {
+    return Status::Ok();
+  }
+  if (name->rfind("no", 0) == 0 && gflags::GetCommandLineFlagInfo(name->substr(2).c_str(), info) &&
+      Accepts(command, *info) && info->type == "bool" && !has_value) {
+    *negated = true;
+    *name = name->substr(2);
+    return Status::Ok();
+  }
+  return Status::InvalidInput("unknown option '--" + body + "' for 'trimlab " + command.name +
+                              "' (see 'trimlab " + command.name + " --help')");
+}
+
 }  // namespace
 
 std::vector<Command>& Registry() {
@@ -56,6 +91,7 @@ const Command* FindCommand(const std::string& name) {
 Status ParseFlags(const Command& command, int argc, char** argv, std::vector<std::string>* positional,
                   bool* help) {
   *help = false;
+  std::set<std::string> seen;
   for (int i = 0; i < argc; ++i) {
     std::string arg = argv[i];
     if (arg == "--help" || arg == "-h" || arg == "--helpfull") {
@@ -66,26 +102,19 @@ Status ParseFlags(const Command& command, int argc, char** argv, std::vector<std
       positional->push_back(arg);
       continue;
     }
-    std::string body = arg.substr(2), value;
-    bool has_value = false;
+    std::string body = arg.substr(2), value, name;
+    bool has_value = false, negated = false;
     const auto eq = body.find('=');
     if (eq != std::string::npos) {
       value = body.substr(eq + 1);
       body = body.substr(0, eq);
       has_value = true;
     }
-    std::string name = ToFlagName(body);
     gflags::CommandLineFlagInfo info;
-    bool negated = false;
-    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info) || !Accepts(command, info)) {
-      if (name.rfind("no", 0) == 0 && gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) &&
-          Accepts(command, info) && info.type == "bool" && !has_value) {
-        negated = true;
-        name = name.substr(2);
-      } else {
-        return Status::InvalidInput("unknown option '--" + body + "' for 'trimlab " + command.name +
-                                    "' (see 'trimlab " + command.name + " --help')");
-      }
+    TRIMLAB_RETURN_IF_ERROR(ResolveFlag(command, body, has_value, &name, &info, &negated));
+    if (!seen.insert(name).second) {
+      return Status::InvalidInput("option '--" + ToCliName(name) +
+                                  "' given more than once (give each option once)");
     }
     if (info.type == "bool") {
       if (!has_value) value = negated ? "false" : "true";
@@ -103,6 +132,27 @@ Status ParseFlags(const Command& command, int argc, char** argv, std::vector<std
   return Status::Ok();
 }
 
+Status CheckRunPaths(const Command& command, const std::vector<std::string>& positional) {
+  BeginRun();
+  std::vector<gflags::CommandLineFlagInfo> flags;
+  gflags::GetAllFlags(&flags);
+  for (const auto& p : positional) TRIMLAB_RETURN_IF_ERROR(RegisterInput(p, "the input"));
+  for (const auto& f : flags) {
+    if (!Accepts(command, f) || !IsInputPathFlag(f.name) || f.current_value.empty()) continue;
+    TRIMLAB_RETURN_IF_ERROR(RegisterInput(f.current_value, "--" + ToCliName(f.name)));
+  }
+  for (const auto& f : flags) {
+    if (!Accepts(command, f) || !IsOutputPathFlag(f.name) || f.current_value.empty()) continue;
+    const std::string flag = "--" + ToCliName(f.name);
+    if (f.current_value == "-" && !(f.name == "output" && WritesOutputToStdout(command.name))) {
+      return Status::InvalidInput(flag + " -: 'trimlab " + command.name + "' cannot write " + flag +
+                                  " to standard output (name a file)");
+    }
+    TRIMLAB_RETURN_IF_ERROR(ClaimOutput(f.current_value, flag));
+  }
+  return Status::Ok();
+}
+
 std::string CommandHelp(const Command& command) {
   std::ostringstream out;
   out << "trimlab " << command.name << ": " << command.summary << "\n\n" << command.usage << "\n";
@@ -113,8 +163,11 @@ std::string CommandHelp(const Command& command) {
     if (!Accepts(command, f)) continue;
     out << "  --" << ToCliName(f.name);
     if (f.type != "bool") out << " <" << f.type << ">";
-    out << "\n      " << f.description;
-    if (!f.default_value.empty()) out << " (default: " << f.default_value << ")";
+    out << "\n      " << FlagHelpText(command.name, f.name, f.description);
+    if (!f.default_value.empty()) {
+      out << " (default: "
+          << (f.type == "double" ? ShortestDouble(f.default_value) : f.default_value) << ")";
+    }
     out << "\n";
   }
   return out.str();

@@ -37,9 +37,16 @@ struct Registrar {
   static ::trimlab::tools::Registrar trimlab_registrar_##var(::trimlab::tools::Command{__VA_ARGS__})
 
 // Parses `--flag=value`, `--flag value`, `--flag` / `--noflag` (booleans) for `command`; dashes in
-// flag names map to gflags' underscores. Unknown flags and bad values are errors (exit 2).
+// flag names map to gflags' underscores. Unknown flags, bad values and a flag given twice are
+// errors (exit 2).
 Status ParseFlags(const Command& command, int argc, char** argv, std::vector<std::string>* positional,
                   bool* help);
+// The file bookkeeping of a run (datasets/atomic_file.h), before the command runs: registers
+// every input it names (positional arguments, --input, --trim, --poses, ...) and claims every
+// output (--output, --report, --truth); an output that is also an input or another output, a
+// symbolic link at an output path, or "-" where the output cannot go to standard output is
+// kInvalidInput.
+Status CheckRunPaths(const Command& command, const std::vector<std::string>& positional);
 // The `--help` text of a command: usage, then each flag with its type, default and meaning.
 std::string CommandHelp(const Command& command);
 

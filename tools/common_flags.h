@@ -1,5 +1,8 @@
-// Flags shared by several commands (gflags names are global, so each is defined once here).
+// Flags shared by several commands (gflags names are global, so each is defined once here), the
+// roles of the flags that name files, and the per-command meaning of shared flags.
 #pragma once
+
+#include <string>
 
 #include <gflags/gflags.h>
 
@@ -27,5 +30,24 @@ Status IdentityFromFlags(calib::TrimIdentity* identity);
 // What a command that writes a trim section checks before its work: the identity flags (and
 // --force, which lets them re-assign the file), --output given and writable, --report writable.
 Status TrimOutputFromFlags(calib::TrimSectionInfo* info);
+
+// Flags (gflags names) whose value names a file the command reads, or one it writes.
+bool IsInputPathFlag(const std::string& flag);
+bool IsOutputPathFlag(const std::string& flag);
+
+// True when `command`'s --output is text that "-" sends to standard output.
+bool WritesOutputToStdout(const std::string& command);
+
+// The help text of `flag` for `command`: its own text where a shared flag means something else
+// there, else `shared` (the flag's gflags description).
+std::string FlagHelpText(const std::string& command, const std::string& flag,
+                         const std::string& shared);
+
+// CheckWritable, except that "-" (standard output) is fine.
+Status CheckOutput(const std::string& path);
+// Writes `text` to `path` atomically, or to standard output when `path` is "-".
+Status WriteOutput(const std::string& path, const std::string& text);
+// How Info lines name an output: the path, or "standard output".
+std::string OutputName(const std::string& path);
 
 }  // namespace trimlab::tools

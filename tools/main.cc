@@ -62,6 +62,8 @@ int main(int argc, char** argv) {
     return trimlab::tools::kExitOk;
   }
   if (!parsed.ok()) return trimlab::tools::Report(name, parsed);
+  const trimlab::Status paths = trimlab::tools::CheckRunPaths(*command, positional);
+  if (!paths.ok()) return trimlab::tools::Report(name, paths);
   if (FLAGS_verbose) FLAGS_minloglevel = 0;
   try {
     return command->run(positional);
