@@ -130,14 +130,14 @@ Status RunFuse(const Capture& capture, const FuseOptions& options, FuseResult* r
   } else {
     RunForward(capture, options, &columns);
   }
+  // The altitude needs the attitude columns, so it comes before they move into the result.
+  std::vector<double> alt;
+  if (capture.Has("p")) alt = Altitude(capture, options, columns);
   FuseResult r;
   r.orientation.source = capture.source;
   r.orientation.SetColumn("t", capture.Column("t"));
   columns.MoveInto(&r.orientation);
-  if (capture.Has("p")) {
-    std::vector<double> alt = Altitude(capture, options, columns);
-    r.orientation.SetColumn("altitude_m", std::move(alt), "m");
-  }
+  if (capture.Has("p")) r.orientation.SetColumn("altitude_m", std::move(alt), "m");
   r.invalid_samples = columns.invalid;
   r.mag_rejected_samples = columns.rejected;
   *result = std::move(r);

@@ -14,6 +14,7 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "trimlab/calib/fuse.h"
 #include "trimlab/datasets/sim/motion.h"
 #include "trimlab/datasets/sim/simulator.h"
 #include "trimlab/estimators/altimeter.h"
@@ -499,6 +500,61 @@ TEST(OrientationSmoother, SmoothedAltitude) {
   es = std::sqrt(es / n);
   std::printf("altitude RMS error: forward %.3f m, smoothed %.3f m\n", ef, es);
   EXPECT_LT(es, 0.8 * ef);
+}
+
+
+// The fuse pipeline (calib/filter/fuse.h) writes the runtime filter's and the smoother's
+// estimates as they are, and tracks the true orientation.
+TEST(FusePipeline, ColumnsAreTheFilterAndTheSmootherAndTrackTheTruth) {
+  const SimRun run = Simulate(FreeMotion(11, 20.0, 0.5, Eigen::Vector3d(0.01, -0.02, 0.005)));
+  FuseOptions options;
+  options.params = SimParams();
+  options.euler_order = EulerOrder::kZYX;
+  FuseResult result;
+  ASSERT_TRUE(RunFuse(run.cap, options, &result).ok());
+  const Forward forward = RunForward(run.cap, true, options.params);
+  const Capture& o = result.orientation;
+  ASSERT_EQ(o.num_samples(), run.cap.num_samples());
+  const size_t n = o.num_samples();
+  for (size_t i = 0; i < n; ++i) {
+    ASSERT_EQ(o.Column("qw")[i], forward.q[i][0]) << i;
+    ASSERT_EQ(o.Column("qz")[i], forward.q[i][3]) << i;
+    ASSERT_EQ(o.Column("gyro_bias_y")[i], forward.bias[i].y()) << i;
+    ASSERT_EQ(o.Column("flags")[i], static_cast<double>(forward.flags[i])) << i;
+  }
+  // Euler columns reproduce the quaternion; after settling the estimate follows the truth.
+  const size_t last = n - 1;
+  const Eigen::Vector3d e(o.Column("euler1_zyx_deg")[last], o.Column("euler2_zyx_deg")[last],
+                          o.Column("euler3_zyx_deg")[last]);
+  const Eigen::Vector3d want = QuatToEuler<double>(forward.q[last], EulerOrder::kZYX) / kDeg;
+  EXPECT_NEAR((e - want).norm(), 0.0, 1e-9);
+  const double err = Rms(n / 2, n, [&](size_t i) {
+    return ErrorEarth(Eigen::Vector4d(o.Column("qw")[i], o.Column("qx")[i], o.Column("qy")[i],
+                                      o.Column("qz")[i]),
+                      run.q_true[i]).norm() / kDeg;
+  });
+  EXPECT_LT(err, 3.0);
+
+  options.offline = true;
+  options.euler = false;
+  ASSERT_TRUE(RunFuse(run.cap, options, &result).ok());
+  const auto smoothed = Smooth(run.cap, true, options.params);
+  ASSERT_EQ(smoothed.size(), n);
+  EXPECT_FALSE(result.orientation.Has("euler1_zyx_deg"));
+  for (size_t i = 0; i < n; i += 97) {
+    ASSERT_EQ(result.orientation.Column("qx")[i], smoothed[i].smoothed.q_earth_sensor[1]) << i;
+  }
+  // 9-axis needs the magnetometer; two samples at least.
+  Capture no_mag;
+  for (const char* c : {"t", "ax", "ay", "az", "gx", "gy", "gz"}) {
+    no_mag.SetColumn(c, run.cap.Column(c));
+  }
+  EXPECT_EQ(RunFuse(no_mag, FuseOptions(), &result).code(), StatusCode::kInvalidInput);
+  Capture one;
+  for (const char* c : {"t", "ax", "ay", "az", "gx", "gy", "gz", "mx", "my", "mz"}) {
+    one.SetColumn(c, {run.cap.Column(c)[0]});
+  }
+  EXPECT_EQ(RunFuse(one, FuseOptions(), &result).code(), StatusCode::kInvalidInput);
 }
 
 }  // namespace

@@ -96,6 +96,11 @@ TEST(SimulateCli, BadUsageIsExitTwoAndWritesNothing) {
   EXPECT_NE(r.out.find("--duration"), std::string::npos) << r.out;
   r = RunCli("simulate --scenario static-long --rate -3 --output " + cap);
   EXPECT_EQ(r.exit_code, 2);
+  for (const char* d : {"0", "0.0", "-0", "-5", "nan"}) {
+    r = RunCli("simulate --scenario static-long --duration " + std::string(d) + " --output " + cap);
+    EXPECT_EQ(r.exit_code, 2) << d << "\n" << r.out;
+    EXPECT_NE(r.out.find("--duration must be a positive number"), std::string::npos) << r.out;
+  }
   r = RunCli("simulate --output " + cap);
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.out.find("--scenario"), std::string::npos) << r.out;

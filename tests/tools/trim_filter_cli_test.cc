@@ -81,15 +81,21 @@ TEST_F(FilterCli, ParametersKeptInTheTrimFileGiveTheSameBlob) {
                    " --format blob --output " + first)
                 .exit_code,
             0);
-  // Store the section in the trim file itself (the output may be the input: atomic write).
+  // Store the section in a trim file (the output may not be the input: that is refused and the
+  // input left as it was).
+  const std::string kept = TempPath("filter_kept.json"), before = ReadText(trim_);
   CliResult r = RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
                        " --format json --output " + trim_);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_EQ(ReadText(trim_), before);
+  r = RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+             " --format json --output " + kept);
   ASSERT_EQ(r.exit_code, 0) << r.out;
-  EXPECT_NE(ReadText(trim_).find("\"orientation_filter\""), std::string::npos);
-  r = RunCli("export --trim " + trim_ + " --format blob --output " + second);
+  EXPECT_NE(ReadText(kept).find("\"orientation_filter\""), std::string::npos);
+  r = RunCli("export --trim " + kept + " --format blob --output " + second);
   ASSERT_EQ(r.exit_code, 0) << r.out;
   EXPECT_EQ(ReadText(first), ReadText(second));
-  r = RunCli("verify --blob " + second + " --trim " + trim_);
+  r = RunCli("verify --blob " + second + " --trim " + kept);
   EXPECT_EQ(r.exit_code, 0) << r.out;
   EXPECT_EQ(r.out.find("trim id differs"), std::string::npos) << r.out;
 }
