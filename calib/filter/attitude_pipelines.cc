@@ -23,7 +23,8 @@ std::string OrderTag() {
 }  // namespace
 
 Status RunEcompass(const Capture& capture, EcompassResult* result) {
-  TRIMLAB_RETURN_IF_ERROR(capture.Require({"ax", "ay", "az", "mx", "my", "mz"}, "trimlab ecompass"));
+  TRIMLAB_RETURN_IF_ERROR(
+      capture.Require({"ax", "ay", "az", "mx", "my", "mz"}, "trimlab ecompass"));
   const size_t n = capture.num_samples();
   const Triad acc = capture.GetTriad('a');
   const Triad mag = capture.GetTriad('m');
@@ -79,7 +80,8 @@ Status RunVirtualGyro(const Capture& capture, const VirtualGyroOptions& options,
   }
   VirtualGyroResult r;
   if (options.rate_cutoff_hz > 0 && options.rate_cutoff_hz >= 0.5 * capture.SampleRateHz()) {
-    r.notes.push_back("note: the cutoff is at or above the Nyquist frequency: the filter barely smooths");
+    r.notes.push_back(
+        "note: the cutoff is at or above the Nyquist frequency: the filter barely smooths");
   }
   VirtualGyroParams<double> params;
   params.cutoff_hz = options.rate_cutoff_hz;
@@ -108,8 +110,9 @@ Status RunVirtualGyro(const Capture& capture, const VirtualGyroOptions& options,
     wz.push_back(gyro.rate().z());
   }
   if (out_t.empty()) {
-    return Status::InvalidInput(capture.source + ": fewer than two samples give an attitude "
-                                                 "(accelerometer and magnetometer zero or parallel)");
+    return Status::InvalidInput(capture.source +
+                                ": fewer than two samples give an attitude (accelerometer and "
+                                "magnetometer zero or parallel)");
   }
   r.rates.source = capture.source;
   r.rates.SetColumn("t", std::move(out_t));

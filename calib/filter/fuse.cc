@@ -32,7 +32,9 @@ class Columns {
     }
   }
 
-  Eigen::Vector4d Quaternion(size_t i) const { return Eigen::Vector4d(qw_[i], qx_[i], qy_[i], qz_[i]); }
+  Eigen::Vector4d Quaternion(size_t i) const {
+    return Eigen::Vector4d(qw_[i], qx_[i], qy_[i], qz_[i]);
+  }
 
   // Moves the columns into `out` (after t).
   void MoveInto(Capture* out) {

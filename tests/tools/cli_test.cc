@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -13,6 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_util.h"
+#include "trimlab/calib/trim_file.h"
 
 namespace trimlab::testing {
 namespace {
@@ -84,7 +86,8 @@ TEST(Cli, GoodCaptureSummary) {
 TEST(Cli, RepeatedOptionIsRefused) {
   const std::string path = TempPath("good.csv");
   WriteText(path, "t,ax,ay,az\n0,0,0,9.8\n0.01,0,0,9.8\n");
-  for (const std::string& args : std::vector<std::string>{"info --input " + path + " --input " + path,
+  for (const std::string& args : std::vector<std::string>{
+           "info --input " + path + " --input " + path,
                                  "info --input=" + path + " --quiet --noquiet",
                                  "simulate --scenario mag-tumble --output a.csv --output b.csv"}) {
     const CliResult r = RunCli(args);
@@ -202,7 +205,8 @@ TEST(Cli, DashWritesTextOutputsToStdoutAndIsRefusedElsewhere) {
   r = RunCli("fuse --filter imu --input " + f.capture + " --output - --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.out.substr(0, 400);
   EXPECT_NE(r.out.find("qw"), std::string::npos) << r.out.substr(0, 400);
-  for (const std::string& args : std::vector<std::string>{"mag --input " + f.capture + " --output -",
+  for (const std::string& args : std::vector<std::string>{
+           "mag --input " + f.capture + " --output -",
                                  "simulate --scenario mag-tumble --output x.csv --truth -",
                                  "export --trim " + f.trim + " --format blob --output -"}) {
     r = RunCli(args);
@@ -233,6 +237,37 @@ TEST(Cli, ConcurrentMergesIntoOneTrimFileKeepEverySection) {
   }
 }
 
+// The same through the library, with the timing the CLI cannot force: two processes merging ten
+// sections each into one trim file as fast as they can, twenty times; every section survives.
+TEST(TrimMerge, ConcurrentSectionWritesKeepEverySection) {
+  const std::string trim = TempPath("merged.json");
+  for (int round = 0; round < 20; ++round) {
+    std::remove(trim.c_str());
+    pid_t pids[2];
+    for (int who = 0; who < 2; ++who) {
+      pids[who] = fork();
+      ASSERT_GE(pids[who], 0);
+      if (pids[who] == 0) {
+        for (int i = 0; i < 10; ++i) {
+          const std::string key = std::string(who == 0 ? "left_" : "right_") + std::to_string(i);
+          if (!calib::WriteTrimSection(trim, key, nlohmann::json{{"value", i}}).ok()) _exit(3);
+        }
+        _exit(0);
+      }
+    }
+    for (pid_t pid : pids) {
+      int status = 0;
+      ASSERT_EQ(waitpid(pid, &status, 0), pid);
+      ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << status;
+    }
+    const nlohmann::json j = nlohmann::json::parse(ReadText(trim));
+    for (int i = 0; i < 10; ++i) {
+      EXPECT_TRUE(j.contains("left_" + std::to_string(i))) << "round " << round << ", " << i;
+      EXPECT_TRUE(j.contains("right_" + std::to_string(i))) << "round " << round << ", " << i;
+    }
+  }
+}
+
 // A whole shell command line, its output and exit code (RunCli for commands not of trimlab).
 CliResult RunShell(const std::string& cmd) {
   CliResult r;
@@ -250,7 +285,8 @@ TEST(Cli, FifoNamedLikeAnHdf5FileIsRefusedWithoutBlocking) {
   const std::string fifo = TempPath("x.h5");
   ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);
   const std::string out = " --output " + TempPath("o.json");
-  for (const std::string& command : std::vector<std::string>{"info", "mag" + out, "imu" + out, "fuse --filter imu" + out}) {
+  for (const std::string& command :
+       std::vector<std::string>{"info", "mag" + out, "imu" + out, "fuse --filter imu" + out}) {
     const CliResult r = RunShell("timeout 60 " + std::string(TRIMLAB_CLI) + " " + command +
                                  " --input " + fifo);
     EXPECT_EQ(r.exit_code, 2) << command << "\n" << r.out;
