@@ -89,6 +89,7 @@ int main(int argc, char** argv) {
   std::printf("capture: %s\n", path.c_str());
   std::printf("status: %s %s\n", status.ok() ? "ok" : "NOT OK", status.message().c_str());
   if (status.code() == trimlab::StatusCode::kInvalidInput) return 1;
+  for (const auto& f : result.checks.Failures()) std::printf("quality check failed: %s\n", f.c_str());
 
   std::printf("\nsample rate %.2f Hz, rest noise accel [%.3g %.3g %.3g], gyro [%.3g %.3g %.3g] "
               "(raw, per sample)\n",

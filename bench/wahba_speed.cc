@@ -102,7 +102,7 @@ void BM_Ceres(benchmark::State& state) {
     sets.push_back(pairs);
   }
   trimlab::calib::WahbaCeresOptions options;
-  options.loss = trimlab::calib::AlignLoss::kHuber;
+  options.loss = trimlab::calib::RobustLoss::Huber();
   options.compute_covariance = state.range(1) != 0;
   size_t k = 0;
   for (auto _ : state) {

@@ -11,56 +11,140 @@
 #include "input.h"
 #include "trimlab/calib/imu_calibration.h"
 #include "trimlab/datasets/atomic_file.h"
+#include "trimlab/datasets/poses.h"
 
-DEFINE_double(rest_seconds, 30.0, "length of the rest period the capture starts with (s)");
+DEFINE_double(rest_s, 30.0, "length of the rest period the capture starts with (s)");
 DEFINE_double(gravity, 9.80665, "local gravity in m/s^2 (the calibrated accelerometer norm at rest)");
 DEFINE_string(fixture, "",
-              "fixture mode: 'six-position', or a pose file (CSV with ux,uy,uz: the direction "
-              "the accelerometer reads at rest, fixture frame, one row per static interval in "
-              "time order, the initial rest first); empty: multi-position without a rig");
+              "fixture mode: 'six-position', or POSES.csv (start,end,ux,uy,uz: the interval of "
+              "each static pose and the direction the accelerometer reads there, fixture frame, "
+              "one row per static interval in time order, the initial rest first); empty: "
+              "multi-position without a rig");
 DEFINE_bool(gyro, true, "also calibrate the gyroscope (--nogyro: the accelerometer alone)");
 DEFINE_string(raw_units, "auto", "auto | si | counts: units of the raw accelerometer and gyroscope");
 DEFINE_double(accel_lsb_per_g, 0.0,
-              "nominal accelerometer sensitivity in counts per g (count data: checks the scale)");
+              "nominal accelerometer sensitivity in counts per g, 1 to 1e7 (count data: checks "
+              "the scale; 0: none)");
 DEFINE_double(gyro_lsb_per_dps, 0.0,
-              "nominal gyroscope sensitivity in counts per deg/s (count data: checks the scale)");
+              "nominal gyroscope sensitivity in counts per deg/s, 1e-3 to 1e7 (count data: checks "
+              "the scale; 0: none)");
 DEFINE_double(max_misalignment_deg, 3.0, "quality gate: largest misalignment term (deg)");
 DEFINE_double(max_scale_error, 0.10,
               "quality gate: largest |scale / nominal - 1| (SI data, or with a nominal sensitivity)");
-DEFINE_string(robust_loss, "none", "none | huber | cauchy: robust loss on the residuals");
-DEFINE_double(window_seconds, 1.0, "moving-variance window of the static detection (s)");
-DEFINE_double(min_temp_span, 3.0,
+DEFINE_double(window_s, 1.0, "moving-variance window of the static detection (s, at least 5 samples)");
+DEFINE_double(min_temp_span_c, 3.0,
               "fit temperature-dependent offsets when the capture's temp spans more (degC)");
+// Old names, one release.
+DEFINE_double(rest_seconds, 30.0, "deprecated: use --rest-s");
+DEFINE_double(window_seconds, 1.0, "deprecated: use --window-s");
+DEFINE_double(min_temp_span, 3.0, "deprecated: use --min-temp-span-c");
+DEFINE_string(robust_loss, "none", "deprecated: use --loss");
 
 namespace trimlab::tools {
 namespace {
 
-Status Options(calib::ImuCalibrationOptions* o) {
-  auto positive = [](double v) { return v > 0.0 && std::isfinite(v); };
-  if (!positive(FLAGS_rest_seconds)) return Status::InvalidInput("--rest-seconds must be positive");
-  if (!positive(FLAGS_gravity) || FLAGS_gravity > 100.0) {
+constexpr const char* kDefaultLoss = "none";
+
+TRIMLAB_COMMAND_FLAG_HELP(imu_loss_help, "imu", "loss",
+                          "none | huber | cauchy: robust loss on the whitened residuals of both "
+                          "sensors", kDefaultLoss);
+TRIMLAB_COMMAND_FLAG_HELP(imu_loss_scale_help, "imu", "loss_scale",
+                          "where the robust loss starts, in standard deviations of each residual "
+                          "(0: 3)", "");
+TRIMLAB_COMMAND_FLAG_HELP(imu_force_help, "imu", "force",
+                          "write the trim even when it fails the quality checks (exit code stays "
+                          "1), and re-assign a trim file of another device to "
+                          "--device-id/--serial", "");
+
+Status ResolveOldNames() {
+  const char* renamed[][2] = {{"rest_s", "rest_seconds"},
+                              {"window_s", "window_seconds"},
+                              {"min_temp_span_c", "min_temp_span"},
+                              {"loss", "robust_loss"}};
+  for (const auto& r : renamed) TRIMLAB_RETURN_IF_ERROR(ResolveRenamedFlag(r[0], r[1]));
+  return Status::Ok();
+}
+
+// --loss (the command's default when not given: the flag is shared with mag) and --loss-scale.
+Status LossFromFlags(calib::RobustLoss* loss) {
+  const bool given = !gflags::GetCommandLineFlagInfoOrDie("loss").is_default;
+  TRIMLAB_RETURN_IF_ERROR(
+      calib::ParseRobustLoss(given ? FLAGS_loss : kDefaultLoss, &loss->kind).WithPrefix("--loss"));
+  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
+  loss->scale = FLAGS_loss_scale;
+  return Status::Ok();
+}
+
+bool Positive(double v) { return v > 0.0 && std::isfinite(v); }
+
+// Numbers a capture can be calibrated with: refused (exit 2) before any work.
+Status CheckNumbers() {
+  if (!Positive(FLAGS_rest_s)) return Status::InvalidInput("--rest-s must be positive");
+  if (!Positive(FLAGS_gravity) || FLAGS_gravity > 100.0) {
     return Status::InvalidInput("--gravity must be the local gravity in m/s^2 (e.g. 9.80665)");
   }
-  if (!positive(FLAGS_window_seconds)) {
-    return Status::InvalidInput("--window-seconds must be positive");
-  }
-  if (!positive(FLAGS_max_misalignment_deg) || !positive(FLAGS_max_scale_error)) {
+  if (!Positive(FLAGS_window_s)) return Status::InvalidInput("--window-s must be positive");
+  if (!Positive(FLAGS_max_misalignment_deg) || !Positive(FLAGS_max_scale_error)) {
     return Status::InvalidInput("quality thresholds must be positive numbers");
   }
-  if (!(FLAGS_accel_lsb_per_g >= 0.0) || !(FLAGS_gyro_lsb_per_dps >= 0.0) ||
-      !std::isfinite(FLAGS_accel_lsb_per_g) || !std::isfinite(FLAGS_gyro_lsb_per_dps)) {
-    return Status::InvalidInput("nominal sensitivities must be non-negative numbers");
+  // A sensitivity of 0 means "none"; otherwise it must be one a sensor can have.
+  const double a = FLAGS_accel_lsb_per_g, g = FLAGS_gyro_lsb_per_dps;
+  if (!(a == 0.0 || (a >= 1.0 && a <= 1e7))) {
+    return Status::InvalidInput("--accel-lsb-per-g must be 0 (none) or a sensitivity from 1 to "
+                                "1e7 counts per g (e.g. 16384)");
   }
-  if (!(FLAGS_min_temp_span >= 0.0)) {
-    return Status::InvalidInput("--min-temp-span must not be negative");
+  if (!(g == 0.0 || (g >= 1e-3 && g <= 1e7))) {
+    return Status::InvalidInput("--gyro-lsb-per-dps must be 0 (none) or a sensitivity from 1e-3 "
+                                "to 1e7 counts per deg/s (e.g. 131)");
   }
-  o->rest_seconds = FLAGS_rest_seconds;
+  if (!(FLAGS_min_temp_span_c >= 0.0) || !std::isfinite(FLAGS_min_temp_span_c)) {
+    return Status::InvalidInput("--min-temp-span-c must be a non-negative number");
+  }
+  return Status::Ok();
+}
+
+// --fixture: 'six-position', or POSES.csv (the old form without start,end read with a note).
+Status FixtureFromFlags(calib::ImuCalibrationOptions* o) {
+  if (FLAGS_fixture.empty()) {
+    o->fixture = calib::ImuFixture::kNone;
+    return Status::Ok();
+  }
+  if (FLAGS_fixture == "six-position") {
+    o->fixture = calib::ImuFixture::kSixPosition;
+    return Status::Ok();
+  }
+  o->fixture = calib::ImuFixture::kPoseFile;
+  datasets::PosesReadOptions read;
+  read.allow_without_interval = true;
+  std::vector<datasets::Pose> poses;
+  std::vector<std::string> notes;
+  TRIMLAB_RETURN_IF_ERROR(
+      datasets::ReadPosesCsv(FLAGS_fixture, &poses, read, &notes).WithPrefix("--fixture"));
+  for (const auto& n : notes) Info("note: " + n);
+  if (poses.size() < 4) {
+    return Status::InvalidInput("--fixture: " + FLAGS_fixture +
+                                ": a pose file needs at least 4 poses");
+  }
+  o->fixture_name = FLAGS_fixture;
+  for (const datasets::Pose& p : poses) {
+    o->fixture_directions.push_back(p.up);
+    o->fixture_lines.push_back(p.line);
+    if (p.has_interval) o->fixture_intervals.emplace_back(p.start_s, p.end_s);
+  }
+  return Status::Ok();
+}
+
+Status Options(calib::ImuCalibrationOptions* o) {
+  TRIMLAB_RETURN_IF_ERROR(ResolveOldNames());
+  TRIMLAB_RETURN_IF_ERROR(CheckNumbers());
+  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(&o->loss));
+  o->rest_seconds = FLAGS_rest_s;
   o->gravity = FLAGS_gravity;
-  o->window_seconds = FLAGS_window_seconds;
+  o->window_seconds = FLAGS_window_s;
   o->fit_gyro = FLAGS_gyro;
   o->max_misalignment_deg = FLAGS_max_misalignment_deg;
   o->scale_tolerance = FLAGS_max_scale_error;
-  o->temp_min_span_c = FLAGS_min_temp_span;
+  o->temp_min_span_c = FLAGS_min_temp_span_c;
   if (FLAGS_accel_lsb_per_g > 0.0) o->accel_nominal_scale = FLAGS_gravity / FLAGS_accel_lsb_per_g;
   if (FLAGS_gyro_lsb_per_dps > 0.0) o->gyro_nominal_scale = (M_PI / 180.0) / FLAGS_gyro_lsb_per_dps;
   if (FLAGS_raw_units == "auto") {
@@ -73,26 +157,7 @@ Status Options(calib::ImuCalibrationOptions* o) {
     return Status::InvalidInput("--raw-units must be auto, si or counts (not '" + FLAGS_raw_units +
                                 "')");
   }
-  if (FLAGS_robust_loss == "none") {
-    o->loss = calib::ImuRobustLoss::kNone;
-  } else if (FLAGS_robust_loss == "huber") {
-    o->loss = calib::ImuRobustLoss::kHuber;
-  } else if (FLAGS_robust_loss == "cauchy") {
-    o->loss = calib::ImuRobustLoss::kCauchy;
-  } else {
-    return Status::InvalidInput("--robust-loss must be none, huber or cauchy (not '" +
-                                FLAGS_robust_loss + "')");
-  }
-  if (FLAGS_fixture.empty()) {
-    o->fixture = calib::ImuFixture::kNone;
-  } else if (FLAGS_fixture == "six-position") {
-    o->fixture = calib::ImuFixture::kSixPosition;
-  } else {
-    o->fixture = calib::ImuFixture::kPoseFile;
-    TRIMLAB_RETURN_IF_ERROR(calib::ReadPoseFile(FLAGS_fixture, &o->fixture_directions)
-                                .WithPrefix("--fixture"));
-  }
-  return Status::Ok();
+  return FixtureFromFlags(o);
 }
 
 void PrintParams(const char* sensor, const std::vector<calib::ImuParameter>& params) {
@@ -102,8 +167,21 @@ void PrintParams(const char* sensor, const std::vector<calib::ImuParameter>& par
   }
 }
 
+void PrintChecks(const calib::PipelineResult& r) {
+  std::printf("quality           %s (%zu checks)\n", r.passed() ? "passed" : "FAILED",
+              r.checks.items().size());
+  for (const calib::Check& c : r.checks.items()) {
+    if (c.passed && !FLAGS_verbose) continue;
+    std::printf("  %-44s %-12s limit %-12s margin %-12s %s\n", c.name.c_str(),
+                calib::FormatCheckValue(c.value, c.unit).c_str(),
+                calib::FormatCheckValue(c.limit, c.unit).c_str(),
+                calib::FormatCheckValue(c.margin(), c.unit).c_str(), c.passed ? "ok" : "FAILED");
+  }
+}
+
 void PrintResult(const calib::ImuCalibrationResult& r) {
   if (FLAGS_quiet) return;
+  PrintChecks(r);
   std::printf("static intervals  %zu at %.3g x the rest variance (%d distinct poses, spread %.2f)\n",
               r.intervals.size(), r.chosen_multiplier, r.distinct_poses, r.pose_spread);
   std::printf("accelerometer     |a| - g RMS %.4g -> %.4g m/s^2 (chi2/dof %.3g)\n",
@@ -125,6 +203,59 @@ void PrintResult(const calib::ImuCalibrationResult& r) {
   for (const auto& w : r.warnings) Info("warning: " + w);
 }
 
+nlohmann::json ProvenanceOptions() {
+  return {{"rest_s", FLAGS_rest_s},
+          {"gravity", FLAGS_gravity},
+          {"fixture", FLAGS_fixture},
+          {"gyro", FLAGS_gyro},
+          {"raw_units", FLAGS_raw_units},
+          {"accel_lsb_per_g", FLAGS_accel_lsb_per_g},
+          {"gyro_lsb_per_dps", FLAGS_gyro_lsb_per_dps},
+          {"max_misalignment_deg", FLAGS_max_misalignment_deg},
+          {"max_scale_error", FLAGS_max_scale_error},
+          {"loss", gflags::GetCommandLineFlagInfoOrDie("loss").is_default ? kDefaultLoss : FLAGS_loss},
+          {"loss_scale", FLAGS_loss_scale},
+          {"window_s", FLAGS_window_s},
+          {"min_temp_span_c", FLAGS_min_temp_span_c}};
+}
+
+// The report alone when the gate failed (unless --force), else the trim sections and the
+// report in one all-or-nothing write.
+int WriteImuOutputs(const std::string& input, const Capture& capture,
+                    const calib::ImuCalibrationOptions& options,
+                    const calib::ImuCalibrationResult& result, calib::TrimSectionInfo info) {
+  const Status quality = calib::GateStatus(result, capture.source);
+  std::string html;
+  if (!FLAGS_report.empty()) html = calib::BuildImuReport(capture, result, options).ToHtml();
+  if (!quality.ok() && !FLAGS_force) {
+    if (!FLAGS_report.empty()) {
+      const Status w = WriteFileAtomically(FLAGS_report, html);
+      if (!w.ok()) return Report("imu", w);
+      Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
+    } else {
+      Info("nothing written (use --force to write the trim anyway)");
+    }
+    Report("imu", quality);
+    return calib::GateExitCode(result);
+  }
+  info.provenance.capture = input;
+  info.provenance.options = ProvenanceOptions();
+  if (info.provenance.pipeline.empty()) info.provenance.pipeline = "imu";
+  if (info.provenance.model.empty()) info.provenance.model = calib::ImuMethodName(result.fixture);
+  if (!FLAGS_report.empty()) info.companions.push_back({FLAGS_report, html});
+  std::vector<std::string> notes;
+  const Status s = calib::WriteTrimSections(FLAGS_output, calib::ImuTrimSections(result, options),
+                                            info, &notes);
+  if (!s.ok()) return Report("imu", s);
+  for (const auto& n : notes) Info("note: " + n);
+  Info("wrote " + FLAGS_output + (FLAGS_report.empty() ? "" : " and " + FLAGS_report));
+  if (!quality.ok()) {
+    Info("written despite the failed quality checks (--force)");
+    Report("imu", quality);
+  }
+  return calib::GateExitCode(result);
+}
+
 int RunImu(const std::vector<std::string>& positional) {
   std::string input;
   if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
@@ -135,7 +266,6 @@ int RunImu(const std::vector<std::string>& positional) {
   Status s = Options(&options);
   if (s.ok()) s = TrimOutputFromFlags(&info);
   if (!s.ok()) return Report("imu", s);
-
   Capture capture;
   std::vector<std::string> columns = {"t", "ax", "ay", "az"};
   if (options.fit_gyro) columns.insert(columns.end(), {"gx", "gy", "gz"});
@@ -145,47 +275,11 @@ int RunImu(const std::vector<std::string>& positional) {
     s = calib::CheckTrimWriteIdentity(FLAGS_output, "the accelerometer and gyroscope sections",
                                       info, nullptr);
   }
-  if (!s.ok()) return Report("imu", s);
   calib::ImuCalibrationResult result;
-  const Status quality = calib::CalibrateImu(capture, options, &result);
-  if (quality.code() == StatusCode::kInvalidInput) return Report("imu", quality);
-  PrintResult(result);
-  // Render the report before writing anything, so a failure cannot leave half the outputs.
-  std::string html;
-  if (!FLAGS_report.empty()) html = calib::BuildImuReport(capture, result, options).ToHtml();
-  if (!quality.ok() && !FLAGS_force) {
-    // The report shows why the checks failed; the trim is written only with --force.
-    if (!FLAGS_report.empty()) {
-      const Status w = WriteFileAtomically(FLAGS_report, html);
-      if (!w.ok()) return Report("imu", w);
-      Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
-    } else {
-      Info("nothing written (use --force to write the trim anyway)");
-    }
-    return Report("imu", quality);
-  }
-  info.provenance.capture = input;
-  info.provenance.options = {
-      {"rest_seconds", FLAGS_rest_seconds},   {"gravity", FLAGS_gravity},
-      {"fixture", FLAGS_fixture},             {"gyro", FLAGS_gyro},
-      {"raw_units", FLAGS_raw_units},         {"accel_lsb_per_g", FLAGS_accel_lsb_per_g},
-      {"gyro_lsb_per_dps", FLAGS_gyro_lsb_per_dps},
-      {"max_misalignment_deg", FLAGS_max_misalignment_deg},
-      {"max_scale_error", FLAGS_max_scale_error},
-      {"robust_loss", FLAGS_robust_loss},     {"window_seconds", FLAGS_window_seconds},
-      {"min_temp_span", FLAGS_min_temp_span}};
-  // The trim and the report in one all-or-nothing write.
-  if (!FLAGS_report.empty()) info.companions.push_back({FLAGS_report, html});
-  std::vector<std::string> notes;
-  if (s.ok()) s = calib::WriteImuTrim(FLAGS_output, result, options, info, &notes);
+  if (s.ok()) s = calib::CalibrateImu(capture, options, &result);
   if (!s.ok()) return Report("imu", s);
-  for (const auto& n : notes) Info("note: " + n);
-  Info("wrote " + FLAGS_output + (FLAGS_report.empty() ? "" : " and " + FLAGS_report));
-  if (!quality.ok()) {
-    Info("written despite the failed quality checks (--force)");
-    return Report("imu", quality);
-  }
-  return kExitOk;
+  PrintResult(result);
+  return WriteImuOutputs(input, capture, options, result, info);
 }
 
 }  // namespace
@@ -193,8 +287,8 @@ int RunImu(const std::vector<std::string>& positional) {
 TRIMLAB_REGISTER_COMMAND(
     imu, "imu", "accelerometer and gyroscope calibration from static poses (no rig, or a fixture)",
     "Usage: trimlab imu --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
-    "                   [--rest-seconds 30] [--gravity 9.80665] [--fixture six-position|POSES.csv]\n"
-    "                   [--report REPORT.html] [--force]\n"
+    "                   [--rest-s 30] [--gravity 9.80665] [--fixture six-position|POSES.csv]\n"
+    "                   [--loss none|huber|cauchy] [--report REPORT.html] [--force]\n"
     "The capture (t, ax ay az, gx gy gz; SI units or raw counts; optional temp) starts with a\n"
     "rest, then holds the sensor still in many orientations joined by rotations (Tedaldi et al.,\n"
     "ICRA 2014). Static intervals are found by a sweep over multiples of the rest variance; the\n"
@@ -202,13 +296,15 @@ TRIMLAB_REGISTER_COMMAND(
     "unit-triangular), the gyroscope (w = Tg*Kg*(raw - offset)) by integrating each rotation and\n"
     "matching the next gravity direction; both with 1-sigma values. With --fixture the expected\n"
     "gravity direction of every pose is known and the fixture rotation is estimated as well.\n"
-    "Too few poses, no rest, no rotation about an axis or clipped samples exit 2 saying what to\n"
-    "record; a fit failing the plausible ranges exits 1 and writes only the report (which shows\n"
-    "why) unless --force writes the trim too.\n"
+    "Too few poses, no rest, no rotation about an axis, clipped samples and bad options exit 2\n"
+    "saying what to record or give; a fit failing its quality checks (plausible ranges) exits 1\n"
+    "and writes only the report (which shows why) unless --force writes the trim too.\n"
     "The accelerometer and gyroscope sections are merged into TRIM.json (other sections kept).\n"
     "Device identity as for 'trimlab mag': another device's TRIM.json is refused (exit 2, the\n"
     "file untouched) unless --force re-assigns it; without --device-id the file keeps its device,\n"
-    "or is \"unidentified\" (a note says so).",
-    "cmd_imu.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunImu);
+    "or is \"unidentified\" (a note says so). Old flag names (--rest-seconds, --window-seconds,\n"
+    "--min-temp-span, --robust-loss) are read for one more release with a deprecation note.",
+    "cmd_imu.cc",
+    {"input", "output", "report", "force", "device_id", "serial", "loss", "loss_scale"}, &RunImu);
 
 }  // namespace trimlab::tools

@@ -41,6 +41,27 @@ bool Accepts(const Command& command, const gflags::CommandLineFlagInfo& info) {
 
 }  // namespace
 
+std::vector<FlagHelp>& FlagHelpRegistry() {
+  static std::vector<FlagHelp> registry;
+  return registry;
+}
+
+Status ResolveRenamedFlag(const std::string& name, const std::string& old_name) {
+  gflags::CommandLineFlagInfo old_info, new_info;
+  if (!gflags::GetCommandLineFlagInfo(old_name.c_str(), &old_info) ||
+      !gflags::GetCommandLineFlagInfo(name.c_str(), &new_info) || old_info.is_default) {
+    return Status::Ok();
+  }
+  if (!new_info.is_default) {
+    return Status::InvalidInput("--" + ToCliName(old_name) + " is the deprecated name of --" +
+                                ToCliName(name) + ": give only --" + ToCliName(name));
+  }
+  Info("note: --" + ToCliName(old_name) + " is deprecated and goes in the next release: use --" +
+       ToCliName(name));
+  gflags::SetCommandLineOption(name.c_str(), old_info.current_value.c_str());
+  return Status::Ok();
+}
+
 std::vector<Command>& Registry() {
   static std::vector<Command> registry;
   return registry;
@@ -111,10 +132,16 @@ std::string CommandHelp(const Command& command) {
   out << "\nOptions:\n";
   for (const auto& f : flags) {
     if (!Accepts(command, f)) continue;
+    std::string description = f.description, default_value = f.default_value;
+    for (const FlagHelp& h : FlagHelpRegistry()) {
+      if (h.command != command.name || h.flag != f.name) continue;
+      description = h.description;
+      if (!h.default_value.empty()) default_value = h.default_value;
+    }
     out << "  --" << ToCliName(f.name);
     if (f.type != "bool") out << " <" << f.type << ">";
-    out << "\n      " << f.description;
-    if (!f.default_value.empty()) out << " (default: " << f.default_value << ")";
+    out << "\n      " << description;
+    if (!default_value.empty()) out << " (default: " << default_value << ")";
     out << "\n";
   }
   return out.str();

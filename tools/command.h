@@ -27,6 +27,25 @@ struct Command {
 };
 
 std::vector<Command>& Registry();
+
+// A command's own text (and shown default) for a shared flag, used by that command's --help in
+// place of the shared one (for example what --force or --loss mean for this command).
+struct FlagHelp {
+  std::string command, flag;  // flag as gflags names it ("loss_scale")
+  std::string description;
+  std::string default_value;  // empty: gflags' default
+};
+std::vector<FlagHelp>& FlagHelpRegistry();
+struct FlagHelpRegistrar {
+  explicit FlagHelpRegistrar(FlagHelp h) { FlagHelpRegistry().push_back(std::move(h)); }
+};
+#define TRIMLAB_COMMAND_FLAG_HELP(var, ...) \
+  static ::trimlab::tools::FlagHelpRegistrar trimlab_flag_help_##var(::trimlab::tools::FlagHelp{__VA_ARGS__})
+
+// The value of a flag renamed to `name` whose old name `old_name` stays one release as an alias:
+// the old flag's value (with a deprecation note on stderr) when only it was given; kInvalidInput
+// when both were.
+Status ResolveRenamedFlag(const std::string& name, const std::string& old_name);
 const Command* FindCommand(const std::string& name);
 
 struct Registrar {

@@ -18,6 +18,9 @@ DEFINE_string(serial, "", "the device's serial number (optional; same characters
 DEFINE_bool(force, false,
             "write the result even when it fails the quality checks (exit code stays 1); mag, "
             "imu: also re-assign a trim file of another device to --device-id/--serial");
+DEFINE_double(loss_scale, 0.0,
+              "where the robust loss starts, in noise sigmas of the whitened residual (0: the "
+              "command's default for the loss)");
 DEFINE_bool(quiet, false, "print nothing but errors");
 DEFINE_bool(verbose, false, "print solver progress and details");
 DEFINE_uint64(seed, 1, "random seed");

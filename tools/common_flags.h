@@ -14,6 +14,8 @@ DECLARE_string(device_id);
 DECLARE_string(serial);
 DECLARE_string(filter_params);
 DECLARE_bool(force);
+DECLARE_string(loss);  // defined by cmd_mag.cc; imu and align accept it too
+DECLARE_double(loss_scale);
 DECLARE_bool(quiet);
 DECLARE_bool(verbose);
 DECLARE_uint64(seed);

@@ -17,8 +17,6 @@
 
 #include "imu_internal.h"
 #include "trimlab/calib/trim_file.h"
-#include "trimlab/datasets/atomic_file.h"
-#include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/rotations.h"
 
 namespace trimlab::calib {
@@ -46,7 +44,9 @@ std::string Join(const std::vector<std::string>& parts, const std::string& sep) 
 Status ValidateOptions(const ImuCalibrationOptions& o) {
   auto bad = [](const std::string& m) { return Status::InvalidInput(m); };
   if (!(o.rest_seconds > 0.0)) return bad("--rest-seconds must be positive");
-  if (!(o.window_seconds > 0.0)) return bad("the detection window must be positive");
+  if (!(o.window_seconds > 0.0) || !std::isfinite(o.window_seconds)) {
+    return bad("the detection window must be positive");
+  }
   if (!(o.integration_margin_seconds >= 0.0) || !(o.grow_sigmas >= 0.0)) {
     return bad("the integration margin and the growing threshold must not be negative");
   }
@@ -64,6 +64,7 @@ Status ValidateOptions(const ImuCalibrationOptions& o) {
   if (o.accel_nominal_scale < 0.0 || o.gyro_nominal_scale < 0.0) {
     return bad("nominal scales must not be negative");
   }
+  TRIMLAB_RETURN_IF_ERROR(CheckLossScale(o.loss.scale));
   if (o.temp_max_order < 1 || o.temp_max_order > 2) {
     return bad("the temperature order must be 1 or 2");
   }
@@ -74,6 +75,13 @@ Status ValidateOptions(const ImuCalibrationOptions& o) {
   for (const auto& u : o.fixture_directions) {
     if (!(u.norm() > 0.0) || !u.allFinite()) return bad("pose file: zero or invalid direction");
   }
+  if (!o.fixture_intervals.empty() && o.fixture_intervals.size() != o.fixture_directions.size()) {
+    return bad("pose file: one interval per direction is needed");
+  }
+  if (!(o.max_sigma_fraction > 0.0) || !std::isfinite(o.accel_nominal_scale) ||
+      !std::isfinite(o.gyro_nominal_scale)) {
+    return bad("the plausible ranges must be positive numbers");
+  }
   return Status::Ok();
 }
 
@@ -82,6 +90,24 @@ Status ValidateOptions(const ImuCalibrationOptions& o) {
 const char* AxisName(int axis, bool positive) {
   static const char* names[2][3] = {{"-x", "-y", "-z"}, {"+x", "+y", "+z"}};
   return names[positive ? 1 : 0][axis];
+}
+
+// With the pose file's intervals: each detected static interval overlaps its pose's.
+Status CheckFixtureIntervals(const ImuCalibrationOptions& o, const std::vector<StaticInterval>& iv) {
+  if (o.fixture_intervals.empty()) return Status::Ok();
+  for (std::size_t k = 0; k < iv.size() && k < o.fixture_intervals.size(); ++k) {
+    const auto& [start, end] = o.fixture_intervals[k];
+    if (iv[k].t_end >= start && iv[k].t_begin <= end) continue;
+    const std::string where =
+        k < o.fixture_lines.size() ? o.fixture_name + ":" + std::to_string(o.fixture_lines[k])
+                                   : o.fixture_name;
+    return Status::InvalidInput(where + ": pose " + std::to_string(k + 1) + " (" + Num(start, 6) +
+                                " - " + Num(end, 6) + " s) does not overlap static interval " +
+                                std::to_string(k + 1) + " found at t = " + Num(iv[k].t_begin, 6) +
+                                " .. " + Num(iv[k].t_end, 6) +
+                                " s: check the pose times or the order of the rows");
+  }
+  return Status::Ok();
 }
 
 Status AssignFixture(const ImuCalibrationOptions& o, const std::vector<StaticInterval>& iv,
@@ -95,7 +121,7 @@ Status AssignFixture(const ImuCalibrationOptions& o, const std::vector<StaticInt
                                   std::to_string(o.fixture_directions.size()) + " poses");
     }
     for (const auto& u : o.fixture_directions) up->push_back(u.normalized());
-    return Status::Ok();
+    return CheckFixtureIntervals(o, iv);
   }
   // Six positions: the mid-range of the means per axis is close to the offset; each pose reads
   // about +-g on one axis and about 0 on the others.
@@ -215,7 +241,6 @@ Status PrepareAccel(const WindowStats& st, const ImuCalibrationOptions& o,
   d.fixture = fixture;
   d.with_temperature = with_temp;
   d.loss = o.loss;
-  d.loss_scale = o.loss_scale;
   d.accel_sigma = n.scale.cwiseProduct(st.accel_sigma);
   for (std::size_t k = 0; k < iv.size(); ++k) {
     FitInterval fi;
@@ -421,428 +446,500 @@ double Rms(const std::vector<double>& v) {
   return std::sqrt(s / static_cast<double>(v.size()));
 }
 
-}  // namespace
+// ---- the pipeline's stages
 
-Status CalibrateImu(const Capture& capture, const ImuCalibrationOptions& o,
-                    ImuCalibrationResult* out) {
-  const auto start = std::chrono::steady_clock::now();
-  auto mark = start;
-  *out = ImuCalibrationResult();
-  auto stage = [&](const char* name) {
+// What the stages share: the inputs, the signals and detection, the chosen accelerometer stage
+// and the gyroscope's normalisation, with a clock for the per-stage times.
+struct ImuRun {
+  ImuRun(const Capture& c, const ImuCalibrationOptions& options, ImuCalibrationResult* r)
+      : capture(c), o(options), out(r) {}
+  const Capture& capture;
+  const ImuCalibrationOptions& o;
+  ImuCalibrationResult* out;
+  Signals s;
+  WindowStats st;
+  double rate = 0;
+  bool fit_gyro = false, fixture = false, with_temp = false;
+  double temp_ref = 0;
+  AccelStage a;                        // the sweep's best accelerometer fit, then the final state
+  std::vector<Eigen::Vector3d> dirs;   // body gravity direction per interval (starting fit)
+  double sphere_radius = 0;
+  Eigen::Vector3d sphere_center = Eigen::Vector3d::Zero();
+  Normalization gn;                    // the gyroscope's change of variables
+  FitState before_gyro_state;          // the "before" of the gyroscope residuals
+  Covariances cov;
+  double accel_factor = 1, gyro_factor = 1;
+  std::chrono::steady_clock::time_point start, mark;
+
+  void Stage(const char* name) {
     const auto now = std::chrono::steady_clock::now();
     out->stage_ms.emplace_back(name, std::chrono::duration<double, std::milli>(now - mark).count());
     mark = now;
-  };
+  }
+  const std::string& source() const { return capture.source; }
+};
+
+// Options, signals, window statistics and the temperature decision (made on the whole capture;
+// the sweep uses order 1 when it is on).
+Status PrepareRun(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  ImuCalibrationResult* out = run->out;
   out->fixture = o.fixture;
   TRIMLAB_RETURN_IF_ERROR(ValidateOptions(o));
-  Signals s;
-  TRIMLAB_RETURN_IF_ERROR(ExtractSignals(capture, o.fit_gyro, &s));
-  const bool fit_gyro = o.fit_gyro && s.has_gyro;
-  const double rate = capture.SampleRateHz();
-  out->sample_rate_hz = rate;
-  WindowStats st;
+  TRIMLAB_RETURN_IF_ERROR(ExtractSignals(run->capture, o.fit_gyro, &run->s));
+  const Signals& s = run->s;
+  run->fit_gyro = o.fit_gyro && s.has_gyro;
+  run->fixture = o.fixture != ImuFixture::kNone;
+  run->rate = run->capture.SampleRateHz();
+  out->sample_rate_hz = run->rate;
   TRIMLAB_RETURN_IF_ERROR(
-      ComputeWindowStats(s, rate, o, &st).WithPrefix(capture.source));
-  out->accel_noise = st.accel_sigma;
-  out->gyro_noise = st.gyro_sigma;
-  stage("window statistics");
-
-  // Temperature: decided on the whole capture (the sweep uses order 1 when it is on).
+      ComputeWindowStats(s, run->rate, o, &run->st).WithPrefix(run->source()));
+  out->accel_noise = run->st.accel_sigma;
+  out->gyro_noise = run->st.gyro_sigma;
   double temp_min = 0, temp_max = 0;
   if (!s.temp.empty()) {
     temp_min = *std::min_element(s.temp.begin(), s.temp.end());
     temp_max = *std::max_element(s.temp.begin(), s.temp.end());
   }
-  const bool with_temp = !s.temp.empty() && temp_max - temp_min > o.temp_min_span_c;
-  const double temp_ref = with_temp ? std::round(5.0 * (temp_min + temp_max)) / 10.0 : 0.0;
+  run->with_temp = !s.temp.empty() && temp_max - temp_min > o.temp_min_span_c;
+  run->temp_ref = run->with_temp ? std::round(5.0 * (temp_min + temp_max)) / 10.0 : 0.0;
   out->temp_span_c = temp_max - temp_min;
+  run->Stage("window statistics");
+  return Status::Ok();
+}
 
-  // ---- detection sweep
-  const bool fixture = o.fixture != ImuFixture::kNone;
-  const int needed = fixture ? 4 : o.min_poses;
-  AccelStage best;
+// The message when no multiplier of the sweep gave a usable accelerometer fit.
+Status SweepFailure(const ImuRun& run, int needed, const std::string& last_error) {
+  std::vector<std::string> found;
+  int most = 0;
+  for (const auto& t : run.out->sweep) {
+    found.push_back(std::to_string(t.intervals) + " at " + Num(t.multiplier) + "x");
+    most = std::max(most, t.intervals);
+  }
+  std::string msg = run.source() + ": too few usable static intervals: the detector found " +
+                    Join(found, ", ") + " the rest variance (the initial rest included)";
+  if (most >= needed && !last_error.empty()) {
+    msg += "; " + last_error;
+  } else if (run.fixture) {
+    msg += "; the fixture fit needs at least 4 poses";
+  } else {
+    msg += "; the accelerometer has 9 parameters and one equation per pose, so at least " +
+           std::to_string(run.o.min_poses) + " distinct poses are needed. " + RecordAdvice(run.o);
+  }
+  return Status::InvalidInput(msg);
+}
+
+// The detection sweep: the static intervals at every multiplier, an accelerometer fit on each,
+// keeping the lowest cost per degree of freedom (more intervals on a tie).
+Status SweepThresholds(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  const int needed = run->fixture ? 4 : o.min_poses;
   bool have_best = false;
   std::string last_error;
   for (double k : o.threshold_multipliers) {
     ThresholdTrial trial;
     trial.multiplier = k;
-    trial.threshold = k * st.rest_accel_var;
-    std::vector<StaticInterval> iv = DetectIntervals(s, st, rate, o, k);
+    trial.threshold = k * run->st.rest_accel_var;
+    std::vector<StaticInterval> iv = DetectIntervals(run->s, run->st, run->rate, o, k);
     trial.intervals = static_cast<int>(iv.size());
     if (trial.intervals >= needed) {
       AccelStage stage;
-      const Status fit = PrepareAccel(st, o, std::move(iv), with_temp, temp_ref, 1, &stage);
+      const Status fit =
+          PrepareAccel(run->st, o, std::move(iv), run->with_temp, run->temp_ref, 1, &stage);
       if (fit.ok()) {
         trial.fitted = true;
         trial.cost_per_dof = stage.summary.per_dof();
-        const bool better =
-            !have_best || trial.cost_per_dof < best.summary.per_dof() ||
-            (trial.cost_per_dof == best.summary.per_dof() &&
-             stage.intervals.size() > best.intervals.size());
-        if (better) {
-          best = std::move(stage);
+        const double best = run->a.summary.per_dof();
+        if (!have_best || trial.cost_per_dof < best ||
+            (trial.cost_per_dof == best && stage.intervals.size() > run->a.intervals.size())) {
+          run->a = std::move(stage);
           have_best = true;
-          out->chosen_multiplier = k;
+          run->out->chosen_multiplier = k;
         }
       } else {
         last_error = fit.message();
       }
     }
-    out->sweep.push_back(trial);
+    run->out->sweep.push_back(trial);
   }
-  if (!have_best) {
-    std::vector<std::string> found;
-    int most = 0;
-    for (const auto& t : out->sweep) {
-      found.push_back(std::to_string(t.intervals) + " at " + Num(t.multiplier) + "x");
-      most = std::max(most, t.intervals);
-    }
-    std::string msg = capture.source + ": too few usable static intervals: the detector found " +
-                      Join(found, ", ") + " the rest variance (the initial rest included)";
-    if (most >= needed && !last_error.empty()) {
-      msg += "; " + last_error;
-    } else if (fixture) {
-      msg += "; the fixture fit needs at least 4 poses";
-    } else {
-      msg += "; the accelerometer has 9 parameters and one equation per pose, so at least " +
-             std::to_string(o.min_poses) + " distinct poses are needed. " + RecordAdvice(o);
-    }
-    return Status::InvalidInput(msg);
-  }
-  stage("detection sweep with accelerometer fits");
-  out->intervals = best.intervals;
-  AccelStage& a = best;
-  FitData& d = a.data;
-  FitState& state = a.state;
-  {
-    std::vector<double> outliers;
-    const Eigen::Vector3d var = d.accel_sigma.cwiseAbs2();
-    for (std::size_t i = 0; i < d.intervals.size(); ++i) {
-      const FitInterval& fi = d.intervals[i];
-      const Eigen::Vector3d acc = ApplyAccelModel<double>(
-          state.accel, with_temp ? state.accel_temp : nullptr, fi.temp_delta, fi.accel);
-      const Eigen::Vector3d u = acc.normalized();
-      outliers.push_back(std::fabs(acc.norm() - o.gravity) /
-                         std::sqrt(u.cwiseAbs2().dot(var) / fi.n));
-    }
-    TRIMLAB_RETURN_IF_ERROR(CheckSaturation(s, best.intervals, st.accel_sigma_unfloored, outliers)
-                                .WithPrefix(capture.source));
-  }
+  if (!have_best) return SweepFailure(*run, needed, last_error);
+  run->out->intervals = run->a.intervals;
+  run->Stage("detection sweep with accelerometer fits");
+  return Status::Ok();
+}
 
-  // ---- observability of the poses
-  std::vector<Eigen::Vector3d> dirs;
-  for (std::size_t i = 0; i < d.intervals.size(); ++i) dirs.push_back(BodyDirection(d, state, i));
-  const PoseSpread spread = Spread(dirs, o.distinct_pose_deg);
+// Clipped samples, with each pose's norm residual after the fit (tells a clipped pose of a
+// sub-count-quiet sensor from one that merely sits on one count).
+Status CheckClipping(const ImuRun& run) {
+  const FitData& d = run.a.data;
+  const FitState& state = run.a.state;
+  std::vector<double> outliers;
+  const Eigen::Vector3d var = d.accel_sigma.cwiseAbs2();
+  for (const FitInterval& fi : d.intervals) {
+    const Eigen::Vector3d acc = ApplyAccelModel<double>(
+        state.accel, run.with_temp ? state.accel_temp : nullptr, fi.temp_delta, fi.accel);
+    const Eigen::Vector3d u = acc.normalized();
+    outliers.push_back(std::fabs(acc.norm() - run.o.gravity) /
+                       std::sqrt(u.cwiseAbs2().dot(var) / fi.n));
+  }
+  return CheckSaturation(run.s, run.a.intervals, run.st.accel_sigma_unfloored, outliers)
+      .WithPrefix(run.source());
+}
+
+// Enough distinct, well spread poses (multi-position mode); warnings when they are weak.
+Status CheckPoseObservability(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  ImuCalibrationResult* out = run->out;
+  const FitData& d = run->a.data;
+  run->dirs.clear();
+  for (std::size_t i = 0; i < d.intervals.size(); ++i) {
+    run->dirs.push_back(BodyDirection(d, run->a.state, i));
+  }
+  const PoseSpread spread = Spread(run->dirs, o.distinct_pose_deg);
   out->distinct_poses = spread.distinct;
   out->pose_spread = spread.min_eigen;
-  if (!fixture) {
-    if (spread.distinct < o.min_poses) {
-      return Status::InvalidInput(
-          capture.source + ": only " + std::to_string(spread.distinct) +
-          " distinct poses (directions closer than " + Num(o.distinct_pose_deg) +
-          " deg count once) among " + std::to_string(d.intervals.size()) +
-          " static intervals; the accelerometer's 9 parameters need at least " +
-          std::to_string(o.min_poses) + ". " + RecordAdvice(o));
-    }
-    if (spread.min_eigen < 0.02) {
-      return Status::InvalidInput(capture.source +
-                                  ": the poses lie nearly in one plane (spread " +
-                                  Num(spread.min_eigen, 2) +
-                                  ", a full sphere gives 0.33): the scale along the missing "
-                                  "direction cannot be found. " + RecordAdvice(o));
-    }
-    if (spread.distinct < o.warn_poses) {
-      out->warnings.push_back("only " + std::to_string(spread.distinct) +
-                              " distinct poses: the fit works from 9 but is weak below " +
-                              std::to_string(o.warn_poses) + " (36 recommended)");
-    }
-    if (spread.min_eigen < 0.1) {
-      out->warnings.push_back("the poses cover the sphere unevenly (spread " +
-                              Num(spread.min_eigen, 2) +
-                              ", a full sphere gives 0.33): expect larger sigmas");
-    }
-    if (!a.ellipsoid) {
-      out->notes.push_back("the ellipsoid starting value failed; started from a sphere fit");
-    }
+  if (run->fixture) return Status::Ok();
+  if (spread.distinct < o.min_poses) {
+    return Status::InvalidInput(
+        run->source() + ": only " + std::to_string(spread.distinct) +
+        " distinct poses (directions closer than " + Num(o.distinct_pose_deg) +
+        " deg count once) among " + std::to_string(d.intervals.size()) +
+        " static intervals; the accelerometer's 9 parameters need at least " +
+        std::to_string(o.min_poses) + ". " + RecordAdvice(o));
   }
+  if (spread.min_eigen < 0.02) {
+    return Status::InvalidInput(run->source() + ": the poses lie nearly in one plane (spread " +
+                                Num(spread.min_eigen, 2) +
+                                ", a full sphere gives 0.33): the scale along the missing "
+                                "direction cannot be found. " + RecordAdvice(o));
+  }
+  if (spread.distinct < o.warn_poses) {
+    out->warnings.push_back("only " + std::to_string(spread.distinct) +
+                            " distinct poses: the fit works from 9 but is weak below " +
+                            std::to_string(o.warn_poses) + " (36 recommended)");
+  }
+  if (spread.min_eigen < 0.1) {
+    out->warnings.push_back("the poses cover the sphere unevenly (spread " +
+                            Num(spread.min_eigen, 2) +
+                            ", a full sphere gives 0.33): expect larger sigmas");
+  }
+  if (!run->a.ellipsoid) {
+    out->notes.push_back("the ellipsoid starting value failed; started from a sphere fit");
+  }
+  return Status::Ok();
+}
 
-  // ---- temperature order of the accelerometer
-  if (with_temp) {
+// The accelerometer's temperature order (1, or 2 when the likelihood-ratio test asks for it), and
+// whether its raw values are counts.
+void AccelTemperatureAndUnits(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  ImuCalibrationResult* out = run->out;
+  FitState& state = run->a.state;
+  if (run->with_temp) {
     out->temperature_used = true;
-    out->temp_ref_c = temp_ref;
+    out->temp_ref_c = run->temp_ref;
     state.accel_temp_order = 1;
     if (o.temp_max_order >= 2) {
       FitState two = state;
       two.accel_temp_order = 2;
-      const FitSummary s2 = FitAccel(d, &two);
-      if (s2.converged && a.summary.chi2 - s2.chi2 > kChi2Dof3P001) {
+      const FitSummary s2 = FitAccel(run->a.data, &two);
+      if (s2.converged && run->a.summary.chi2 - s2.chi2 > kChi2Dof3P001) {
         state = two;
-        a.summary = s2;
+        run->a.summary = s2;
       }
     }
     out->accel_temp_order = state.accel_temp_order;
   }
-
-  // ---- units
-  double sphere_radius = 0.0;
-  Eigen::Vector3d sphere_center = Eigen::Vector3d::Zero();
-  {
-    std::vector<Eigen::Vector3d> means;
-    for (const auto& iv : a.intervals) means.push_back(iv.accel_mean);
-    if (!FitSphere(means, &sphere_center, &sphere_radius)) sphere_radius = 0.0;
-  }
+  std::vector<Eigen::Vector3d> means;
+  for (const auto& iv : run->a.intervals) means.push_back(iv.accel_mean);
+  if (!FitSphere(means, &run->sphere_center, &run->sphere_radius)) run->sphere_radius = 0.0;
   if (o.accel_units == RawUnits::kAuto) {
-    const std::string unit = capture.UnitOf("ax");
+    const std::string unit = run->capture.UnitOf("ax");
     out->accel_counts = unit.find("count") != std::string::npos ||
-                        !(std::fabs(sphere_radius / o.gravity - 1.0) < 0.25 &&
-                          sphere_center.norm() < 0.25 * o.gravity);
+                        !(std::fabs(run->sphere_radius / o.gravity - 1.0) < 0.25 &&
+                          run->sphere_center.norm() < 0.25 * o.gravity);
   } else {
     out->accel_counts = o.accel_units == RawUnits::kCounts;
   }
+}
 
-  // ---- gyroscope
-  Normalization gn;
-  FitState before_gyro_state;
-  if (fit_gyro) {
-    // Starting values: bias from the rest, one common scale from the gravity turns.
-    gn.center = st.rest_gyro_bias;
-    gn.scale = Eigen::Vector3d::Ones();
-    const auto margin =
-        static_cast<std::size_t>(std::lround(o.integration_margin_seconds * rate));
-    BuildSegments(s, a.intervals, gn, with_temp, temp_ref, margin, &d);
-    std::vector<Eigen::Vector3d> rot, from, to;
-    for (const auto& seg : d.segments) {
-      rot.push_back(seg.raw_rotation);
-      from.push_back(dirs[seg.from]);
-      to.push_back(dirs[seg.from + 1]);
-    }
-    const double lambda = GyroScaleGuess(rot, from, to);
-    if (!(lambda > 0.0)) {
-      return Status::InvalidInput(capture.source +
-                                  ": no motion between the static intervals turns gravity by "
-                                  "more than 20 deg, so the gyroscope scale cannot be found. " +
-                                  RecordAdvice(o) + " (or pass --nogyro)");
-    }
-    gn.scale = Eigen::Vector3d::Constant(lambda);
-    BuildSegments(s, a.intervals, gn, with_temp, temp_ref, margin, &d);
-    d.gyro_sigma = gn.scale.cwiseProduct(st.gyro_sigma);
-    for (std::size_t i = 0; i < d.intervals.size(); ++i) {
-      d.intervals[i].gyro = gn.Apply(a.intervals[i].gyro_mean);
-    }
-    if (o.gyro_units == RawUnits::kAuto) {
-      const std::string unit = capture.UnitOf("gx");
-      out->gyro_counts = unit.find("count") != std::string::npos ||
-                         !(std::fabs(lambda - 1.0) < 0.25 && st.rest_gyro_bias.norm() < 0.5);
-    } else {
-      out->gyro_counts = o.gyro_units == RawUnits::kCounts;
-    }
-    // "Before": the uncalibrated gyroscope (SI) or the common starting scale (counts).
-    before_gyro_state = state;
-    if (!out->gyro_counts) {
-      for (int k = 0; k < 3; ++k) before_gyro_state.gyro[3 + k] = 1.0 / lambda - 1.0;
-    }
-    out->rotation_coverage_deg = RotationCoverage(d, state);
-    const Eigen::Vector3d& cov_deg = out->rotation_coverage_deg;
-    if (cov_deg.minCoeff() < o.min_axis_rotation_deg) {
-      std::vector<std::string> weak;
-      for (int k = 0; k < 3; ++k) {
-        if (cov_deg[k] < o.min_axis_rotation_deg) weak.push_back(std::string(1, kAxes[k]));
-      }
-      return Status::InvalidInput(
-          capture.source + ": the motions between the poses hardly rotate the sensor about its " +
-          Join(weak, " and ") + " axis (effective rotation x " + Num(cov_deg.x(), 3) + ", y " +
-          Num(cov_deg.y(), 3) + ", z " + Num(cov_deg.z(), 3) + " deg; at least " +
-          Num(o.min_axis_rotation_deg, 3) +
-          " deg about each axis, away from gravity, is needed for the gyroscope's scale and "
-          "misalignment): turn the sensor about every one of its axes between the poses, or pass "
-          "--nogyro to calibrate the accelerometer alone");
-    }
-    // Temperature terms of the gyroscope from the static means.
-    if (with_temp) {
-      Eigen::Vector3d chi1, chi2;
-      TempPoly polys[3];
-      double gain = 0.0;
-      for (int k = 0; k < 3; ++k) {
-        polys[k] = GyroTempPoly(d, k);
-        gain += polys[k].chi2[1] - polys[k].chi2[2];
-      }
-      state.gyro_temp_order = o.temp_max_order >= 2 && gain > kChi2Dof3P001 ? 2 : 1;
-      for (int k = 0; k < 3; ++k) {
-        const Eigen::Vector3d& c = polys[k].coef[state.gyro_temp_order];
-        state.gyro[k] = c[0];
-        state.gyro_temp[k] = c[1];
-        state.gyro_temp[3 + k] = c[2];
-      }
-      out->gyro_temp_order = state.gyro_temp_order;
-    }
-    // With the joint refinement the gyroscope-only fit is skipped: the joint problem starts from
-    // the same values and converges as fast.
-    const FitSummary g = o.joint_refinement ? FitSummary{true, 0, 0, ""} : FitGyro(d, &state);
-    if (!g.converged) {
-      return Status::InvalidInput(capture.source + ": the gyroscope fit did not converge: " +
-                                  g.message);
-    }
+// Refuses motions that hardly rotate the sensor about one of its axes.
+Status CheckRotationCoverage(const ImuRun& run) {
+  const Eigen::Vector3d& cov_deg = run.out->rotation_coverage_deg;
+  const double need = run.o.min_axis_rotation_deg;
+  if (cov_deg.minCoeff() >= need) return Status::Ok();
+  std::vector<std::string> weak;
+  for (int k = 0; k < 3; ++k) {
+    if (cov_deg[k] < need) weak.push_back(std::string(1, kAxes[k]));
   }
+  return Status::InvalidInput(
+      run.source() + ": the motions between the poses hardly rotate the sensor about its " +
+      Join(weak, " and ") + " axis (effective rotation x " + Num(cov_deg.x(), 3) + ", y " +
+      Num(cov_deg.y(), 3) + ", z " + Num(cov_deg.z(), 3) + " deg; at least " + Num(need, 3) +
+      " deg about each axis, away from gravity, is needed for the gyroscope's scale and "
+      "misalignment): turn the sensor about every one of its axes between the poses, or pass "
+      "--nogyro to calibrate the accelerometer alone");
+}
 
-  stage("checks, temperature order, gyroscope fit");
-  // ---- joint refinement and covariance
-  Covariances cov;
-  FitState sequential = state;
-  JointSummary joint = FitJoint(d, fit_gyro, o.joint_refinement, &state, &cov);
+// Gyroscope starting values: bias from the rest, one common scale from the gravity turns; the
+// motions as fit segments; whether its raw values are counts; the rotation coverage.
+Status GyroStart(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  ImuCalibrationResult* out = run->out;
+  FitData& d = run->a.data;
+  Normalization& gn = run->gn;
+  gn.center = run->st.rest_gyro_bias;
+  gn.scale = Eigen::Vector3d::Ones();
+  const auto margin = static_cast<std::size_t>(std::lround(o.integration_margin_seconds * run->rate));
+  BuildSegments(run->s, run->a.intervals, gn, run->with_temp, run->temp_ref, margin, &d);
+  std::vector<Eigen::Vector3d> rot, from, to;
+  for (const auto& seg : d.segments) {
+    rot.push_back(seg.raw_rotation);
+    from.push_back(run->dirs[seg.from]);
+    to.push_back(run->dirs[seg.from + 1]);
+  }
+  const double lambda = GyroScaleGuess(rot, from, to);
+  if (!(lambda > 0.0)) {
+    return Status::InvalidInput(run->source() +
+                                ": no motion between the static intervals turns gravity by "
+                                "more than 20 deg, so the gyroscope scale cannot be found. " +
+                                RecordAdvice(o) + " (or pass --nogyro)");
+  }
+  gn.scale = Eigen::Vector3d::Constant(lambda);
+  BuildSegments(run->s, run->a.intervals, gn, run->with_temp, run->temp_ref, margin, &d);
+  d.gyro_sigma = gn.scale.cwiseProduct(run->st.gyro_sigma);
+  for (std::size_t i = 0; i < d.intervals.size(); ++i) {
+    d.intervals[i].gyro = gn.Apply(run->a.intervals[i].gyro_mean);
+  }
+  if (o.gyro_units == RawUnits::kAuto) {
+    const std::string unit = run->capture.UnitOf("gx");
+    out->gyro_counts = unit.find("count") != std::string::npos ||
+                       !(std::fabs(lambda - 1.0) < 0.25 && run->st.rest_gyro_bias.norm() < 0.5);
+  } else {
+    out->gyro_counts = o.gyro_units == RawUnits::kCounts;
+  }
+  // "Before": the uncalibrated gyroscope (SI) or the common starting scale (counts).
+  run->before_gyro_state = run->a.state;
+  if (!out->gyro_counts) {
+    for (int k = 0; k < 3; ++k) run->before_gyro_state.gyro[3 + k] = 1.0 / lambda - 1.0;
+  }
+  out->rotation_coverage_deg = RotationCoverage(d, run->a.state);
+  return CheckRotationCoverage(*run);
+}
+
+// Temperature terms of the gyroscope from the static means, then its own fit (skipped with the
+// joint refinement, which starts from the same values and converges as fast).
+Status GyroTemperatureAndFit(ImuRun* run) {
+  FitData& d = run->a.data;
+  FitState& state = run->a.state;
+  if (run->with_temp) {
+    TempPoly polys[3];
+    double gain = 0.0;
+    for (int k = 0; k < 3; ++k) {
+      polys[k] = GyroTempPoly(d, k);
+      gain += polys[k].chi2[1] - polys[k].chi2[2];
+    }
+    state.gyro_temp_order = run->o.temp_max_order >= 2 && gain > kChi2Dof3P001 ? 2 : 1;
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d& c = polys[k].coef[state.gyro_temp_order];
+      state.gyro[k] = c[0];
+      state.gyro_temp[k] = c[1];
+      state.gyro_temp[3 + k] = c[2];
+    }
+    run->out->gyro_temp_order = state.gyro_temp_order;
+  }
+  const FitSummary g =
+      run->o.joint_refinement ? FitSummary{true, 0, 0, ""} : FitGyro(d, &state);
+  if (!g.converged) {
+    return Status::InvalidInput(run->source() + ": the gyroscope fit did not converge: " +
+                                g.message);
+  }
+  return Status::Ok();
+}
+
+// The joint refinement (or the sequential fit when it does not converge), the covariance and
+// the variance factors.
+void JointRefinement(ImuRun* run) {
+  ImuCalibrationResult* out = run->out;
+  FitState& state = run->a.state;
+  const FitState sequential = state;
+  JointSummary joint = FitJoint(run->a.data, run->fit_gyro, run->o.joint_refinement, &state, &run->cov);
   if (!joint.total.converged) {
     state = sequential;
-    joint = FitJoint(d, fit_gyro, /*solve=*/false, &state, &cov);
+    joint = FitJoint(run->a.data, run->fit_gyro, /*solve=*/false, &state, &run->cov);
     out->warnings.push_back("the joint refinement did not converge; kept the sequential fit");
   }
   out->linearizations = joint.linearizations;
-  if (!cov.ok) {
+  if (!run->cov.ok) {
     out->warnings.push_back("the covariance could not be computed (rank-deficient problem): "
                             "sigmas are zero");
   }
   out->accel_cost_per_dof = joint.accel_dof > 0 ? joint.accel_chi2 / joint.accel_dof : 0.0;
   out->gyro_cost_per_dof = joint.gyro_dof > 0 ? joint.gyro_chi2 / joint.gyro_dof : 0.0;
-  const double accel_factor = std::max(1.0, out->accel_cost_per_dof);
-  const double gyro_factor = std::max(1.0, out->gyro_cost_per_dof);
-  out->variance_factor = std::max(accel_factor, fit_gyro ? gyro_factor : 1.0);
+  run->accel_factor = std::max(1.0, out->accel_cost_per_dof);
+  run->gyro_factor = std::max(1.0, out->gyro_cost_per_dof);
+  out->variance_factor = std::max(run->accel_factor, run->fit_gyro ? run->gyro_factor : 1.0);
   if (out->accel_cost_per_dof > 4.0) {
     out->notes.push_back("accelerometer residuals are " + Num(std::sqrt(out->accel_cost_per_dof), 3) +
                          " times the noise the rest period predicts (unmodelled effects or not "
                          "quite still poses); its sigmas are scaled up accordingly");
   }
-  if (fit_gyro && out->gyro_cost_per_dof > 4.0) {
+  if (run->fit_gyro && out->gyro_cost_per_dof > 4.0) {
     out->notes.push_back("gyroscope residuals are " + Num(std::sqrt(out->gyro_cost_per_dof), 3) +
                          " times the noise the rest period predicts; its sigmas are scaled up "
                          "accordingly");
   }
+  run->Stage("joint refinement and covariance");
+}
 
-  stage("joint refinement and covariance");
-  // ---- physical results
+// Scale and misalignment of one sensor's model matrix (columns divided by 1 + scale term).
+void SplitModel(const Eigen::Matrix3d& model, const double* p, const Normalization& n,
+                Eigen::Matrix3d* misalignment, Eigen::Vector3d* scale) {
+  Eigen::Matrix3d t = model;
+  for (int k = 0; k < 3; ++k) {
+    (*scale)[k] = (1.0 + p[3 + k]) * n.scale[k];
+    t.col(k) /= (1.0 + p[3 + k]);
+  }
+  *misalignment = t;
+}
+
+// The trims and named parameters in physical units.
+void PhysicalResults(ImuRun* run) {
+  ImuCalibrationResult* out = run->out;
+  const FitState& state = run->a.state;
+  const Normalization& an = run->a.norm;
   const SensorUnits au{out->accel_counts ? "counts" : "m/s^2", "m/s^2"};
   const SensorUnits gu{out->gyro_counts ? "counts" : "rad/s", "rad/s"};
   const Eigen::Matrix3d r_fb =
-      fixture ? Eigen::Matrix3d(RotationVectorToMatrix(
-                    Vec3<double>(state.rotation[0], state.rotation[1], state.rotation[2])))
-              : Eigen::Matrix3d::Identity();
+      run->fixture ? Eigen::Matrix3d(RotationVectorToMatrix(
+                         Vec3<double>(state.rotation[0], state.rotation[1], state.rotation[2])))
+                   : Eigen::Matrix3d::Identity();
   out->r_fixture_body = r_fb;
-  const double* accel_temp = with_temp ? state.accel_temp : nullptr;
-  out->accel = PhysicalTrim(a.norm, AccelMatrix(state.accel), state.accel, accel_temp,
-                            state.accel_temp_order, temp_ref, r_fb);
-  {
-    Eigen::Matrix3d t = AccelMatrix(state.accel);
-    for (int k = 0; k < 3; ++k) {
-      out->accel_scale[k] = (1.0 + state.accel[3 + k]) * a.norm.scale[k];
-      t.col(k) /= (1.0 + state.accel[3 + k]);
-    }
-    out->accel_misalignment = t;
-  }
-  PhysicalParams(a.norm, state.accel, kAccelParams, cov.accel, state.accel_temp, cov.accel_temp,
-                 with_temp ? state.accel_temp_order : 0, accel_factor, au, &out->accel_params);
-  if (fixture) {
+  const double* accel_temp = run->with_temp ? state.accel_temp : nullptr;
+  out->accel = PhysicalTrim(an, AccelMatrix(state.accel), state.accel, accel_temp,
+                            state.accel_temp_order, run->temp_ref, r_fb);
+  SplitModel(AccelMatrix(state.accel), state.accel, an, &out->accel_misalignment, &out->accel_scale);
+  PhysicalParams(an, state.accel, kAccelParams, run->cov.accel, state.accel_temp,
+                 run->cov.accel_temp, run->with_temp ? state.accel_temp_order : 0,
+                 run->accel_factor, au, &out->accel_params);
+  if (run->fixture) {
     for (int k = 0; k < 3; ++k) {
       AddParam(&out->fixture_params, std::string("rotation_") + kAxes[k], "rad",
-               state.rotation[k], Sig(cov.rotation(k, k), accel_factor));
+               state.rotation[k], Sig(run->cov.rotation(k, k), run->accel_factor));
     }
   }
-  if (fit_gyro) {
-    out->gyro_fitted = true;
-    const double* gyro_temp = with_temp ? state.gyro_temp : nullptr;
-    out->gyro = PhysicalTrim(gn, GyroMatrix(state.gyro), state.gyro, gyro_temp,
-                             state.gyro_temp_order, temp_ref, r_fb);
-    Eigen::Matrix3d t = GyroMatrix(state.gyro);
-    for (int k = 0; k < 3; ++k) {
-      out->gyro_scale[k] = (1.0 + state.gyro[3 + k]) * gn.scale[k];
-      t.col(k) /= (1.0 + state.gyro[3 + k]);
-    }
-    out->gyro_misalignment = t;
-    PhysicalParams(gn, state.gyro, kGyroParams, cov.gyro, state.gyro_temp, cov.gyro_temp,
-                   with_temp ? state.gyro_temp_order : 0, gyro_factor, gu, &out->gyro_params);
-  }
+  if (!run->fit_gyro) return;
+  out->gyro_fitted = true;
+  const double* gyro_temp = run->with_temp ? state.gyro_temp : nullptr;
+  out->gyro = PhysicalTrim(run->gn, GyroMatrix(state.gyro), state.gyro, gyro_temp,
+                           state.gyro_temp_order, run->temp_ref, r_fb);
+  SplitModel(GyroMatrix(state.gyro), state.gyro, run->gn, &out->gyro_misalignment, &out->gyro_scale);
+  PhysicalParams(run->gn, state.gyro, kGyroParams, run->cov.gyro, state.gyro_temp,
+                 run->cov.gyro_temp, run->with_temp ? state.gyro_temp_order : 0,
+                 run->gyro_factor, gu, &out->gyro_params);
+}
 
-  // ---- residuals before / after
-  {
-    std::vector<double> before, after;
-    for (std::size_t i = 0; i < a.intervals.size(); ++i) {
-      const StaticInterval& iv = a.intervals[i];
-      PoseResidual p;
-      p.t_begin = iv.t_begin;
-      p.t_end = iv.t_end;
-      p.direction = BodyDirection(d, state, i);
-      const Eigen::Vector3d cal = out->accel.Apply(iv.accel_mean, iv.temp);
-      p.after = cal.norm() - o.gravity;
-      if (out->accel_counts) {
-        p.before = sphere_radius > 0.0
-                       ? (iv.accel_mean - sphere_center).norm() * o.gravity / sphere_radius -
-                             o.gravity
-                       : 0.0;
-      } else {
-        p.before = iv.accel_mean.norm() - o.gravity;
-      }
-      if (fixture) {
-        const Eigen::Vector3d e = d.intervals[i].expected_up;
-        p.fixture_error_deg = std::atan2(cal.cross(e).norm(), cal.dot(e)) / kDeg;
-      }
-      before.push_back(p.before);
-      after.push_back(p.after);
-      out->poses.push_back(p);
+// Per-pose norm residuals before and after (and the fixture direction errors).
+void AccelResiduals(ImuRun* run) {
+  ImuCalibrationResult* out = run->out;
+  const ImuCalibrationOptions& o = run->o;
+  std::vector<double> before, after;
+  for (std::size_t i = 0; i < run->a.intervals.size(); ++i) {
+    const StaticInterval& iv = run->a.intervals[i];
+    PoseResidual p;
+    p.t_begin = iv.t_begin;
+    p.t_end = iv.t_end;
+    p.direction = BodyDirection(run->a.data, run->a.state, i);
+    const Eigen::Vector3d cal = out->accel.Apply(iv.accel_mean, iv.temp);
+    p.after = cal.norm() - o.gravity;
+    if (out->accel_counts) {
+      p.before = run->sphere_radius > 0.0 ? (iv.accel_mean - run->sphere_center).norm() *
+                                                    o.gravity / run->sphere_radius -
+                                                o.gravity
+                                          : 0.0;
+    } else {
+      p.before = iv.accel_mean.norm() - o.gravity;
     }
-    out->accel_rms_before = Rms(before);
-    out->accel_rms_after = Rms(after);
-  }
-  if (fit_gyro) {
-    const std::vector<double> b = SegmentAngles(d, before_gyro_state, nullptr);
-    std::vector<double> turn;
-    const std::vector<double> aft = SegmentAngles(d, state, &turn);
-    std::vector<double> bd, ad;
-    for (std::size_t k = 0; k < d.segments.size(); ++k) {
-      const FitSegment& seg = d.segments[k];
-      SegmentResidual r;
-      r.t_begin = s.t[seg.first];
-      r.t_end = s.t[seg.last];
-      r.rotation_deg = turn[k] / kDeg;
-      r.before_deg = b[k] / kDeg;
-      r.after_deg = aft[k] / kDeg;
-      bd.push_back(r.before_deg);
-      ad.push_back(r.after_deg);
-      out->segments.push_back(r);
+    if (run->fixture) {
+      const Eigen::Vector3d e = run->a.data.intervals[i].expected_up;
+      p.fixture_error_deg = std::atan2(cal.cross(e).norm(), cal.dot(e)) / kDeg;
     }
-    out->gyro_rms_before_deg = Rms(bd);
-    out->gyro_rms_after_deg = Rms(ad);
+    before.push_back(p.before);
+    after.push_back(p.after);
+    out->poses.push_back(p);
   }
+  out->accel_rms_before = Rms(before);
+  out->accel_rms_after = Rms(after);
+}
 
-  stage("results and residuals");
-  // ---- quality gate
-  std::vector<std::string>& fail = out->gate_failures;
+// Per-motion gravity direction residuals before and after.
+void GyroResiduals(ImuRun* run) {
+  ImuCalibrationResult* out = run->out;
+  const FitData& d = run->a.data;
+  const std::vector<double> b = SegmentAngles(d, run->before_gyro_state, nullptr);
+  std::vector<double> turn;
+  const std::vector<double> aft = SegmentAngles(d, run->a.state, &turn);
+  std::vector<double> bd, ad;
+  for (std::size_t k = 0; k < d.segments.size(); ++k) {
+    const FitSegment& seg = d.segments[k];
+    SegmentResidual r;
+    r.t_begin = run->s.t0 + run->s.t[seg.first];
+    r.t_end = run->s.t0 + run->s.t[seg.last];
+    r.rotation_deg = turn[k] / kDeg;
+    r.before_deg = b[k] / kDeg;
+    r.after_deg = aft[k] / kDeg;
+    bd.push_back(r.before_deg);
+    ad.push_back(r.after_deg);
+    out->segments.push_back(r);
+  }
+  out->gyro_rms_before_deg = Rms(bd);
+  out->gyro_rms_after_deg = Rms(ad);
+}
+
+// The plausible-range checks of one sensor's scales and misalignments, each with its 1-sigma
+// against a share of the range ("not determined").
+void GateSensor(const ImuCalibrationOptions& o, const std::string& sensor,
+                const std::vector<ImuParameter>& params, bool counts, double nominal,
+                Checks* checks) {
   const double mis_lim = std::tan(o.max_misalignment_deg * kDeg);
-  auto gate_sensor = [&](const char* sensor, const std::vector<ImuParameter>& params, bool counts,
-                         double nominal) {
-    for (const auto& p : params) {
-      if (p.name.rfind("misalignment_", 0) == 0) {
-        if (std::fabs(p.value) > mis_lim) {
-          fail.push_back(std::string(sensor) + " " + p.name + " = " + Num(p.value / kDeg, 3) +
-                         " deg is outside +-" + Num(o.max_misalignment_deg, 3) + " deg");
-        }
-        if (p.sigma > o.max_sigma_fraction * mis_lim) {
-          fail.push_back(std::string(sensor) + " " + p.name + " is not determined (1-sigma " +
-                         Num(p.sigma / kDeg, 3) + " deg)");
-        }
-      } else if (p.name.rfind("scale_", 0) == 0 && p.name.size() == 7) {
-        const double ref = counts ? nominal : 1.0;
-        if (ref > 0.0 && std::fabs(p.value / ref - 1.0) > o.scale_tolerance) {
-          fail.push_back(std::string(sensor) + " " + p.name + " = " + Num(p.value, 6) + " is " +
-                         Num(100.0 * (p.value / ref - 1.0), 3) + " % from the nominal " +
-                         Num(ref, 6) + " (allowed +-" + Num(100.0 * o.scale_tolerance, 3) +
-                         " %)");
-        }
-        if (p.sigma > o.max_sigma_fraction * o.scale_tolerance * std::fabs(p.value)) {
-          fail.push_back(std::string(sensor) + " " + p.name + " is not determined (1-sigma " +
-                         Num(100.0 * p.sigma / std::fabs(p.value), 3) + " %)");
-        }
+  const double share = o.max_sigma_fraction;
+  for (const auto& p : params) {
+    const std::string id = sensor + "_" + p.name;
+    const std::string what = sensor + " " + p.name;
+    if (p.name.rfind("misalignment_", 0) == 0) {
+      checks->AtMost(id + "_deg", std::fabs(p.value) / kDeg, mis_lim / kDeg, "deg",
+                     what + " = " + Num(p.value / kDeg, 3) + " deg is outside +-" +
+                         Num(o.max_misalignment_deg, 3) + " deg");
+      checks->AtMost(id + "_sigma_deg", p.sigma / kDeg, share * mis_lim / kDeg, "deg",
+                     what + " is not determined (1-sigma " + Num(p.sigma / kDeg, 3) + " deg)");
+    } else if (p.name.rfind("scale_", 0) == 0 && p.name.size() == 7) {
+      const double ref = counts ? nominal : 1.0;
+      if (ref > 0.0) {
+        const double error = 100.0 * (p.value / ref - 1.0);
+        checks->AtMost(id + "_error_percent", std::fabs(error), 100.0 * o.scale_tolerance, "%",
+                       what + " = " + Num(p.value, 6) + " is " + Num(error, 3) +
+                           " % from the nominal " + Num(ref, 6) + " (allowed +-" +
+                           Num(100.0 * o.scale_tolerance, 3) + " %)");
       }
+      checks->AtMost(id + "_sigma_percent", 100.0 * p.sigma / std::fabs(p.value),
+                     100.0 * share * o.scale_tolerance, "%",
+                     what + " is not determined (1-sigma " +
+                         Num(100.0 * p.sigma / std::fabs(p.value), 3) + " %)");
     }
-  };
-  gate_sensor("accelerometer", out->accel_params, out->accel_counts, o.accel_nominal_scale);
-  if (fit_gyro) gate_sensor("gyroscope", out->gyro_params, out->gyro_counts, o.gyro_nominal_scale);
-  if (fixture) {
+  }
+}
+
+// The quality gate as checks, and the notes and warnings that go with it.
+void JudgeImu(ImuRun* run) {
+  const ImuCalibrationOptions& o = run->o;
+  ImuCalibrationResult* out = run->out;
+  GateSensor(o, "accelerometer", out->accel_params, out->accel_counts, o.accel_nominal_scale,
+             &out->checks);
+  if (run->fit_gyro) {
+    GateSensor(o, "gyroscope", out->gyro_params, out->gyro_counts, o.gyro_nominal_scale,
+               &out->checks);
+  }
+  if (run->fixture) {
     double worst = 0.0;
     for (const auto& p : out->poses) worst = std::max(worst, p.fixture_error_deg);
     if (worst > 2.0) {
@@ -854,16 +951,38 @@ Status CalibrateImu(const Capture& capture, const ImuCalibrationOptions& o,
     out->notes.push_back("accelerometer values are counts: scales are checked against a nominal "
                          "only when one is given");
   }
-  if (fit_gyro && out->gyro_counts && o.gyro_nominal_scale <= 0.0) {
+  if (run->fit_gyro && out->gyro_counts && o.gyro_nominal_scale <= 0.0) {
     out->notes.push_back("gyroscope values are counts: scales are checked against a nominal only "
                          "when one is given");
   }
-  out->gate_passed = fail.empty();
-  out->elapsed_ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
-  if (!out->gate_passed) {
-    return Status::QualityFailed(capture.source + ": " + Join(fail, "; "));
+}
+
+}  // namespace
+
+Status CalibrateImu(const Capture& capture, const ImuCalibrationOptions& o,
+                    ImuCalibrationResult* out) {
+  *out = ImuCalibrationResult();
+  ImuRun run(capture, o, out);
+  run.start = run.mark = std::chrono::steady_clock::now();
+  TRIMLAB_RETURN_IF_ERROR(PrepareRun(&run));
+  TRIMLAB_RETURN_IF_ERROR(SweepThresholds(&run));
+  TRIMLAB_RETURN_IF_ERROR(CheckClipping(run));
+  TRIMLAB_RETURN_IF_ERROR(CheckPoseObservability(&run));
+  AccelTemperatureAndUnits(&run);
+  if (run.fit_gyro) {
+    TRIMLAB_RETURN_IF_ERROR(GyroStart(&run));
+    TRIMLAB_RETURN_IF_ERROR(GyroTemperatureAndFit(&run));
   }
+  run.Stage("checks, temperature order, gyroscope fit");
+  JointRefinement(&run);
+  PhysicalResults(&run);
+  AccelResiduals(&run);
+  if (run.fit_gyro) GyroResiduals(&run);
+  run.Stage("results and residuals");
+  JudgeImu(&run);
+  out->elapsed_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() -
+                                                              run.start)
+                        .count();
   return Status::Ok();
 }
 
@@ -879,7 +998,9 @@ nlohmann::json ParamsJson(const std::vector<ImuParameter>& params) {
   return j;
 }
 
-const char* MethodName(ImuFixture f) {
+}  // namespace
+
+const char* ImuMethodName(ImuFixture f) {
   switch (f) {
     case ImuFixture::kSixPosition:
       return "six-position";
@@ -891,8 +1012,6 @@ const char* MethodName(ImuFixture f) {
   return "multi-position";
 }
 
-}  // namespace
-
 nlohmann::json AccelerometerSection(const ImuCalibrationResult& r,
                                     const ImuCalibrationOptions& o) {
   nlohmann::json j = SensorTrimToJson(r.accel);
@@ -903,7 +1022,7 @@ nlohmann::json AccelerometerSection(const ImuCalibrationResult& r,
   j[kCalibratedUnitKey] = "m/s^2";
   j["parameters"] = ParamsJson(r.accel_params);
   if (!r.fixture_params.empty()) j["fixture_rotation"] = ParamsJson(r.fixture_params);
-  j["fit"] = {{"method", MethodName(r.fixture)},
+  j["fit"] = {{"method", ImuMethodName(r.fixture)},
               {"gravity", o.gravity},
               {"static_intervals", r.intervals.size()},
               {"distinct_poses", r.distinct_poses},
@@ -923,7 +1042,7 @@ nlohmann::json GyroscopeSection(const ImuCalibrationResult& r, const ImuCalibrat
   j[kRawUnitKey] = r.gyro_counts ? "counts" : "rad/s";
   j[kCalibratedUnitKey] = "rad/s";
   j["parameters"] = ParamsJson(r.gyro_params);
-  j["fit"] = {{"method", MethodName(r.fixture)},
+  j["fit"] = {{"method", ImuMethodName(r.fixture)},
               {"motions", r.segments.size()},
               {"rotation_coverage_deg", {r.rotation_coverage_deg.x(), r.rotation_coverage_deg.y(),
                                          r.rotation_coverage_deg.z()}},
@@ -933,39 +1052,10 @@ nlohmann::json GyroscopeSection(const ImuCalibrationResult& r, const ImuCalibrat
   return j;
 }
 
-Status WriteImuTrim(const std::string& path, const ImuCalibrationResult& r,
-                    const ImuCalibrationOptions& o, const TrimSectionInfo& info,
-                    std::vector<std::string>* notes) {
-  TrimSectionInfo i = info;
-  if (i.provenance.pipeline.empty()) i.provenance.pipeline = "imu";
-  if (i.provenance.model.empty()) i.provenance.model = MethodName(r.fixture);
+nlohmann::json ImuTrimSections(const ImuCalibrationResult& r, const ImuCalibrationOptions& o) {
   nlohmann::json sections = {{"accelerometer", AccelerometerSection(r, o)}};
   if (r.gyro_fitted) sections["gyroscope"] = GyroscopeSection(r, o);
-  return WriteTrimSections(path, sections, i, notes);
-}
-
-Status ReadPoseFile(const std::string& path, std::vector<Eigen::Vector3d>* directions) {
-  CsvReadOptions options;
-  options.required_columns = {"ux", "uy", "uz"};
-  options.require_increasing_time = false;
-  Capture c;
-  TRIMLAB_RETURN_IF_ERROR(ReadCaptureCsv(path, options, &c));
-  directions->clear();
-  const auto& x = c.Column("ux");
-  const auto& y = c.Column("uy");
-  const auto& z = c.Column("uz");
-  for (std::size_t i = 0; i < c.num_samples(); ++i) {
-    const Eigen::Vector3d u(x[i], y[i], z[i]);
-    if (!(u.norm() > 0.0)) {
-      return Status::InvalidInput(path + ": pose " + std::to_string(i + 1) +
-                                  " has a zero direction");
-    }
-    directions->push_back(u.normalized());
-  }
-  if (directions->size() < 4) {
-    return Status::InvalidInput(path + ": a pose file needs at least 4 poses");
-  }
-  return Status::Ok();
+  return sections;
 }
 
 }  // namespace trimlab::calib

@@ -40,39 +40,6 @@ void MeanVar(const std::vector<Eigen::Vector3d>& v, std::size_t begin, std::size
   *var = s / static_cast<double>(std::max<std::size_t>(end - begin, 2) - 1);
 }
 
-// Window variance norms of v (centred on `ref` for precision) for windows of 2 * half + 1
-// samples; with `dev`, also max over axes of |window mean - ref| / sigma.
-void WindowVariance(const std::vector<Eigen::Vector3d>& v, const Eigen::Vector3d& ref,
-                    std::size_t half, std::vector<float>* var_norm, const Eigen::Vector3d* sigma,
-                    std::vector<float>* dev) {
-  const std::size_t n = v.size();
-  var_norm->assign(n, 0.0f);
-  if (dev != nullptr) dev->assign(n, 0.0f);
-  const std::size_t w = 2 * half + 1;
-  if (n < w) return;
-  Eigen::Vector3d s1 = Eigen::Vector3d::Zero(), s2 = Eigen::Vector3d::Zero();
-  for (std::size_t i = 0; i < w; ++i) {
-    const Eigen::Vector3d d = v[i] - ref;
-    s1 += d;
-    s2 += d.cwiseAbs2();
-  }
-  const double inv_w = 1.0 / static_cast<double>(w);
-  const double inv_w1 = 1.0 / static_cast<double>(w - 1);
-  const Eigen::Vector3d inv_sigma =
-      sigma != nullptr ? Eigen::Vector3d(sigma->cwiseInverse()) : Eigen::Vector3d::Ones();
-  for (std::size_t c = half;; ++c) {
-    const Eigen::Vector3d var = ((s2 - s1.cwiseAbs2() * inv_w) * inv_w1).cwiseMax(0.0);
-    (*var_norm)[c] = static_cast<float>(var.norm());
-    if (dev != nullptr) {
-      (*dev)[c] = static_cast<float>((s1 * inv_w).cwiseAbs().cwiseProduct(inv_sigma).maxCoeff());
-    }
-    if (c + half + 1 >= n) break;
-    const Eigen::Vector3d add = v[c + half + 1] - ref, drop = v[c - half] - ref;
-    s1 += add - drop;
-    s2 += add.cwiseAbs2() - drop.cwiseAbs2();
-  }
-}
-
 double Quantile(std::vector<float> v, double q) {
   if (v.empty()) return 0.0;
   const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1)));
@@ -84,8 +51,10 @@ double Quantile(std::vector<float> v, double q) {
 // median, and its median not much noisier than the quietest windows of the whole capture.
 // `min_var`: the smallest variance norm that counts (quantisation noise of integer data), so a
 // sensor quieter than one count, whose windows mostly have zero variance, is not "moving".
-Status CheckRestStill(const char* sensor, const Signals& s, const std::vector<float>& var,
-                      std::size_t half, std::size_t rest_end, double rest_seconds, double min_var) {
+Status CheckRestStill(const char* sensor, const Signals& s, const WindowStatistics& w,
+                      const std::vector<float>& var, std::size_t rest_end, double rest_seconds,
+                      double min_var) {
+  const std::size_t half = w.half_window;
   constexpr double kMaxInsideRatio = 5.0;
   constexpr double kMaxQuietRatio = 3.0;
   std::vector<float> rest(var.begin() + static_cast<std::ptrdiff_t>(half),
@@ -101,13 +70,11 @@ Status CheckRestStill(const char* sensor, const Signals& s, const std::vector<fl
       ": start the capture with the sensor lying still for that long, or set --rest-seconds to "
       "the length of the rest the capture starts with";
   if (var[worst] > kMaxInsideRatio * median) {
-    return Status::InvalidInput(what + " moves at t = " + Fmt("%.2f", s.t[worst]) +
+    return Status::InvalidInput(what + " moves at t = " + Fmt("%.2f", s.t0 + s.t[worst]) +
                                 " s (window variance " + Fmt("%.3g", var[worst] / median) +
                                 " times the rest median)" + advice);
   }
-  std::vector<float> all(var.begin() + static_cast<std::ptrdiff_t>(half),
-                         var.end() - static_cast<std::ptrdiff_t>(half));
-  const double quiet = std::max(Quantile(all, 0.05), std::max(min_var, 1e-300));
+  const double quiet = QuietLevel(w, var, 0.05, std::max(min_var, 1e-300));
   if (median > kMaxQuietRatio * quiet) {
     return Status::InvalidInput(what + " is " + Fmt("%.3g", median / quiet) +
                                 " times noisier there than in the quietest parts of the capture"
@@ -124,7 +91,10 @@ Status ExtractSignals(const Capture& capture, bool need_gyro, Signals* s) {
   TRIMLAB_RETURN_IF_ERROR(capture.Require(columns, "trimlab imu"));
   *s = Signals();
   s->n = capture.num_samples();
+  // Times from the first sample: nothing downstream depends on the capture's time origin.
   s->t = capture.Column("t");
+  s->t0 = s->n > 0 ? s->t.front() : 0.0;
+  for (double& t : s->t) t -= s->t0;
   const Triad a = capture.GetTriad('a');
   s->accel.resize(s->n);
   for (std::size_t i = 0; i < s->n; ++i) s->accel[i] = a[i];
@@ -150,6 +120,12 @@ Status ComputeWindowStats(const Signals& s, double rate_hz, const ImuCalibration
   stats->half = std::max<std::size_t>(
       2, static_cast<std::size_t>(std::lround(0.5 * o.window_seconds * rate_hz)));
   const std::size_t half = stats->half;
+  if (!(o.window_seconds * rate_hz >= 5.0)) {
+    return Status::InvalidInput("the detection window (" + Fmt("%.3g", o.window_seconds) +
+                                " s, --window-s) holds fewer than 5 samples at " +
+                                Fmt("%.4g", rate_hz) + " Hz: use a window of at least " +
+                                Fmt("%.3g", 5.0 / rate_hz) + " s");
+  }
   if (duration <= o.rest_seconds) {
     return Status::InvalidInput("the capture is " + Fmt("%.4g", duration) +
                                 " s long, not longer than the rest period it must start with (" +
@@ -157,7 +133,10 @@ Status ComputeWindowStats(const Signals& s, double rate_hz, const ImuCalibration
                                 " s, --rest-seconds): record the rest, then the poses");
   }
   std::size_t rest_end = 0;
-  while (rest_end < s.n && s.t[rest_end] < s.t.front() + o.rest_seconds) ++rest_end;
+  // Time from the first sample, with a tolerance far below a sample period, so that the rest
+  // holds the same samples whatever the capture's time origin (rounding of t).
+  const double rest_limit = o.rest_seconds - 1e-6 / rate_hz;
+  while (rest_end < s.n && s.t[rest_end] < rest_limit) ++rest_end;
   if (rest_end < 4 * half + 2) {
     return Status::InvalidInput("the rest period (" + Fmt("%.4g", o.rest_seconds) +
                                 " s) holds too few samples for the " +
@@ -177,100 +156,67 @@ Status ComputeWindowStats(const Signals& s, double rate_hz, const ImuCalibration
   stats->rest_accel_mean = mean;
   stats->accel_sigma = var.cwiseSqrt();
   stats->rest_accel_var = var.norm();
-  WindowVariance(s.accel, mean, half, &stats->accel_var, nullptr, nullptr);
-
-  stats->gyro_var.assign(s.n, 0.0f);
-  stats->gyro_dev.assign(s.n, 0.0f);
   if (s.has_gyro) {
     MeanVar(s.gyro, 0, rest_end, &mean, &var);
     var = var.cwiseMax(gyro_floor);
     stats->rest_gyro_bias = mean;
     stats->gyro_sigma = var.cwiseSqrt();
     stats->rest_gyro_var = var.norm();
-    WindowVariance(s.gyro, mean, half, &stats->gyro_var, &stats->gyro_sigma, &stats->gyro_dev);
   }
+  const StaticDetectorOptions detector = DetectorOptions(*stats, rate_hz, o, 1.0);
+  stats->windows = ComputeWindowStatistics(s.accel, s.has_gyro ? &s.gyro : nullptr, detector);
   if (s.n < 2 * half + 1 + rest_end) {
     return Status::InvalidInput("the capture ends right after the rest period: record the poses");
   }
   const double sqrt3 = std::sqrt(3.0);
-  TRIMLAB_RETURN_IF_ERROR(CheckRestStill("accelerometer", s, stats->accel_var, half, rest_end,
-                                         o.rest_seconds, sqrt3 * accel_floor));
+  const WindowStatistics& w = stats->windows;
+  TRIMLAB_RETURN_IF_ERROR(CheckRestStill("accelerometer", s, w, w.accel, rest_end, o.rest_seconds,
+                                         sqrt3 * accel_floor));
   if (s.has_gyro) {
-    TRIMLAB_RETURN_IF_ERROR(CheckRestStill("gyroscope", s, stats->gyro_var, half, rest_end,
+    TRIMLAB_RETURN_IF_ERROR(CheckRestStill("gyroscope", s, w, w.gyro_variance, rest_end,
                                            o.rest_seconds, sqrt3 * gyro_floor));
   }
   return Status::Ok();
 }
 
+StaticDetectorOptions DetectorOptions(const WindowStats& st, double rate_hz,
+                                      const ImuCalibrationOptions& o, double multiplier) {
+  StaticDetectorOptions d;
+  d.half_window = st.half;
+  d.statistic = StillnessStatistic::kVarianceNorm;
+  d.accel_limit = multiplier * st.rest_accel_var;
+  d.gyro_variance_limit = multiplier * st.rest_gyro_var;
+  d.gyro_mean_sigmas = o.gyro_mean_sigmas;
+  d.gyro_bias = st.rest_gyro_bias;
+  d.gyro_sigma = st.gyro_sigma.cwiseMax(1e-300);
+  d.grow_sigmas = o.grow_sigmas;
+  d.accel_sigma = st.accel_sigma;
+  d.max_grow = 2 * st.half;
+  d.min_samples =
+      static_cast<std::size_t>(std::max(3.0, std::ceil(o.min_interval_seconds * rate_hz)));
+  return d;
+}
+
 std::vector<StaticInterval> DetectIntervals(const Signals& s, const WindowStats& st,
                                             double rate_hz, const ImuCalibrationOptions& o,
                                             double multiplier) {
-  const std::size_t n = s.n, half = st.half;
-  const double thr_a = multiplier * st.rest_accel_var;
-  const double thr_g = multiplier * st.rest_gyro_var;
-  auto still = [&](std::size_t i) {
-    if (i < half || i + half >= n) return false;
-    if (!(st.accel_var[i] < thr_a)) return false;
-    if (!s.has_gyro) return true;
-    return st.gyro_var[i] < thr_g && st.gyro_dev[i] < o.gyro_mean_sigmas;
-  };
-  // Runs of still window centres.
-  std::vector<std::pair<std::size_t, std::size_t>> runs;
-  for (std::size_t i = 0; i < n;) {
-    if (!still(i)) {
-      ++i;
-      continue;
-    }
-    std::size_t j = i;
-    while (j < n && still(j)) ++j;
-    runs.emplace_back(i, j);
-    i = j;
-  }
-  // Grow each run to the samples that still look like the same rest.
-  const Eigen::Vector3d lim_a = o.grow_sigmas * st.accel_sigma;
-  const Eigen::Vector3d lim_g = o.grow_sigmas * st.gyro_sigma;
-  auto fits = [&](std::size_t j, const Eigen::Vector3d& ma, const Eigen::Vector3d& mg) {
-    if (((s.accel[j] - ma).cwiseAbs() - lim_a).maxCoeff() > 0.0) return false;
-    if (s.has_gyro && ((s.gyro[j] - mg).cwiseAbs() - lim_g).maxCoeff() > 0.0) return false;
-    return true;
-  };
-  const std::size_t max_grow = 2 * half;
-  const auto min_samples =
-      static_cast<std::size_t>(std::max(3.0, std::ceil(o.min_interval_seconds * rate_hz)));
+  const StaticDetectorOptions detector = DetectorOptions(st, rate_hz, o, multiplier);
+  const std::vector<StillInterval> still =
+      FindStillIntervals(st.windows, s.accel, s.has_gyro ? &s.gyro : nullptr, detector);
   std::vector<StaticInterval> out;
-  for (std::size_t r = 0; r < runs.size(); ++r) {
-    std::size_t b = runs[r].first, e = runs[r].second;
-    if (o.grow_sigmas > 0.0) {
-      Eigen::Vector3d ma, mg, unused;
-      MeanVar(s.accel, b, e, &ma, &unused);
-      MeanVar(s.gyro, b, e, &mg, &unused);
-      const std::size_t lo = r > 0 ? runs[r - 1].second : 0;
-      const std::size_t hi = r + 1 < runs.size() ? runs[r + 1].first : n;
-      std::size_t grown = 0;
-      while (b > lo && grown < max_grow && fits(b - 1, ma, mg)) {
-        --b;
-        ++grown;
-      }
-      grown = 0;
-      while (e < hi && grown < max_grow && fits(e, ma, mg)) {
-        ++e;
-        ++grown;
-      }
-      runs[r] = {b, e};
-    }
-    if (e - b < min_samples) continue;
+  for (const StillInterval& r : still) {
     StaticInterval iv;
-    iv.begin = b;
-    iv.end = e;
-    iv.t_begin = s.t[b];
-    iv.t_end = s.t[e - 1];
+    iv.begin = r.begin;
+    iv.end = r.end;
+    iv.t_begin = s.t0 + s.t[r.begin];
+    iv.t_end = s.t0 + s.t[r.end - 1];
     Eigen::Vector3d unused;
-    MeanVar(s.accel, b, e, &iv.accel_mean, &unused);
-    MeanVar(s.gyro, b, e, &iv.gyro_mean, &unused);
+    MeanVar(s.accel, r.begin, r.end, &iv.accel_mean, &unused);
+    MeanVar(s.gyro, r.begin, r.end, &iv.gyro_mean, &unused);
     if (!s.temp.empty()) {
       double sum = 0.0;
-      for (std::size_t i = b; i < e; ++i) sum += s.temp[i];
-      iv.temp = sum / static_cast<double>(e - b);
+      for (std::size_t i = r.begin; i < r.end; ++i) sum += s.temp[i];
+      iv.temp = sum / static_cast<double>(r.samples());
     }
     out.push_back(iv);
   }
@@ -386,7 +332,7 @@ Status CheckSaturation(const Signals& s, const std::vector<StaticInterval>& inte
       return Status::InvalidInput(
           std::string("gyroscope axis ") + names[1][axis] + " is clipped: " +
           std::to_string(c.count) + " samples sit at its extreme value " + Fmt("%.10g", c.value) +
-          " (first at t = " + Fmt("%.2f", s.t[c.first]) +
+          " (first at t = " + Fmt("%.2f", s.t0 + s.t[c.first]) +
           " s). The rotation cannot be integrated through clipped rates: turn more slowly "
           "between the poses, or select a larger gyroscope range.");
     }

@@ -7,6 +7,7 @@
 
 #include <ceres/ceres.h>
 
+#include "ceres_loss.h"
 #include "imu_internal.h"
 #include "trimlab/problems/imu_calibration.h"
 
@@ -27,15 +28,7 @@ constexpr int kMaxRelinearizations = 8;
 constexpr double kRelinearizeRad = 1e-7;
 
 ceres::LossFunction* MakeLoss(const FitData& d) {
-  switch (d.loss) {
-    case ImuRobustLoss::kHuber:
-      return new ceres::HuberLoss(d.loss_scale);
-    case ImuRobustLoss::kCauchy:
-      return new ceres::CauchyLoss(d.loss_scale);
-    case ImuRobustLoss::kNone:
-      break;
-  }
-  return nullptr;
+  return NewCeresLoss(d.loss, kImuDefaultLossScale);
 }
 
 // Holds the temperature terms of order > `order` constant (order 0: the whole block).

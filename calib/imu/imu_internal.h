@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "trimlab/calib/imu_calibration.h"
+#include "trimlab/calib/static_detector.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/imu_model.h"
@@ -20,7 +21,8 @@ namespace trimlab::calib::imu_internal {
 // The capture's columns copied into contiguous arrays.
 struct Signals {
   std::size_t n = 0;
-  std::vector<double> t;
+  double t0 = 0;          // time of the first sample (s, capture time)
+  std::vector<double> t;  // time since t0 (s)
   std::vector<Eigen::Vector3d> accel, gyro;  // raw
   std::vector<double> temp;                  // empty without a temp column
   bool has_gyro = false;
@@ -28,13 +30,14 @@ struct Signals {
 
 Status ExtractSignals(const Capture& capture, bool need_gyro, Signals* signals);
 
-// Moving-window statistics, computed once and thresholded per multiplier.
+// Moving-window statistics (the static detector's, calib/static_detector.h), computed once and
+// thresholded per multiplier.
 struct WindowStats {
   std::size_t half = 0;      // window = 2 * half + 1 samples, centred
   std::size_t rest_end = 0;  // samples [0, rest_end) are the initial rest
-  std::vector<float> accel_var;  // |per-axis variance| of the window centred at i (0 at edges)
-  std::vector<float> gyro_var;
-  std::vector<float> gyro_dev;   // max over axes of |window mean - rest bias| / standard error
+  // accel: |per-axis variance| of the window centred at i (0 at edges); gyro_variance likewise;
+  // gyro_deviation: max over axes of |window mean - rest bias| / per-sample sigma.
+  WindowStatistics windows;
   double rest_accel_var = 0;     // the same norms over the whole rest period
   double rest_gyro_var = 0;
   Eigen::Vector3d rest_gyro_bias = Eigen::Vector3d::Zero();
@@ -44,6 +47,10 @@ struct WindowStats {
   // Before the rounding-noise floor of integer data.
   Eigen::Vector3d accel_sigma_unfloored = Eigen::Vector3d::Zero();
 };
+
+// The detector's options for a multiplier of the rest variances (window, limits, growing).
+StaticDetectorOptions DetectorOptions(const WindowStats& stats, double rate_hz,
+                                      const ImuCalibrationOptions& options, double multiplier);
 
 // Checks that the capture starts with a still rest period and computes the window statistics.
 Status ComputeWindowStats(const Signals& s, double rate_hz, const ImuCalibrationOptions& options,
@@ -118,8 +125,7 @@ struct FitData {
   std::vector<FitSegment> segments;
   Eigen::Vector3d accel_sigma = Eigen::Vector3d::Zero();  // per-sample, normalized units
   Eigen::Vector3d gyro_sigma = Eigen::Vector3d::Zero();
-  ImuRobustLoss loss = ImuRobustLoss::kNone;
-  double loss_scale = 3.0;
+  RobustLoss loss = RobustLoss::None();  // scale 0: kImuDefaultLossScale
 };
 
 struct FitState {

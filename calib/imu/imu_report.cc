@@ -24,51 +24,59 @@ void MatrixRows(const char* sensor, const SensorTrim<double>& trim, Table* t) {
   }
 }
 
-}  // namespace
-
-Status WriteImuReport(const Capture& capture, const ImuCalibrationResult& result,
-                      const ImuCalibrationOptions& options, const std::string& path) {
-  return BuildImuReport(capture, result, options).Write(path);
+// The report's opening: the verdict, then every check with value, limit and margin. (A static
+// helper until the report module has a shared checks section.)
+void AddVerdictAndChecks(const PipelineResult& r, Report* report) {
+  report->AddSummary("verdict", r.passed() ? "passed the quality checks" : "FAILED the quality checks");
+  Table t;
+  t.title = "Quality checks";
+  t.headers = {"check", "value", "limit", "margin", "result"};
+  for (const Check& c : r.checks.items()) {
+    t.rows.push_back({c.name, FormatCheckValue(c.value, c.unit),
+                      (c.sense == Check::Sense::kAtMost ? "<= " : ">= ") +
+                          FormatCheckValue(c.limit, c.unit),
+                      FormatCheckValue(c.margin(), c.unit), c.passed ? "passed" : "FAILED"});
+  }
+  report->AddTable(std::move(t));
 }
 
-Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
-                      const ImuCalibrationOptions& o) {
-  Report report("Accelerometer and gyroscope calibration");
-  report.SetSubtitle(capture.source);
-  report.AddSummary("samples", std::to_string(capture.num_samples()));
-  report.AddSummary("sample rate", r.sample_rate_hz, "Hz", 5);
-  report.AddSummary("static intervals", std::to_string(r.intervals.size()) + " at " +
+void AddSummaries(const Capture& capture, const ImuCalibrationResult& r, Report* report) {
+  report->AddSummary("samples", std::to_string(capture.num_samples()));
+  report->AddSummary("sample rate", r.sample_rate_hz, "Hz", 5);
+  report->AddSummary("static intervals", std::to_string(r.intervals.size()) + " at " +
                                             F(r.chosen_multiplier, 3) + " x the rest variance");
-  report.AddSummary("distinct poses", std::to_string(r.distinct_poses) + " (spread " +
+  report->AddSummary("distinct poses", std::to_string(r.distinct_poses) + " (spread " +
                                           F(r.pose_spread, 3) + ", full sphere 0.333)");
-  report.AddSummary("accelerometer |a| - g RMS", F(r.accel_rms_before, 4) + " before, " +
+  report->AddSummary("accelerometer |a| - g RMS", F(r.accel_rms_before, 4) + " before, " +
                                                      F(r.accel_rms_after, 4) + " after (m/s^2)");
   if (r.gyro_fitted) {
-    report.AddSummary("gyroscope direction RMS", F(r.gyro_rms_before_deg, 4) + " before, " +
+    report->AddSummary("gyroscope direction RMS", F(r.gyro_rms_before_deg, 4) + " before, " +
                                                      F(r.gyro_rms_after_deg, 4) + " after (deg)");
-    report.AddSummary("rotation about x, y, z", F(r.rotation_coverage_deg.x(), 4) + ", " +
+    report->AddSummary("rotation about x, y, z", F(r.rotation_coverage_deg.x(), 4) + ", " +
                                                     F(r.rotation_coverage_deg.y(), 4) + ", " +
                                                     F(r.rotation_coverage_deg.z(), 4) +
                                                     " deg (effective)");
   }
-  report.AddSummary("chi-square / dof", "accelerometer " + F(r.accel_cost_per_dof, 4) +
+  report->AddSummary("chi-square / dof", "accelerometer " + F(r.accel_cost_per_dof, 4) +
                                             (r.gyro_fitted ? ", gyroscope " +
                                                                  F(r.gyro_cost_per_dof, 4)
                                                            : std::string()));
   if (r.temperature_used) {
-    report.AddSummary("temperature", "span " + F(r.temp_span_c, 4) + " degC, offsets of order " +
+    report->AddSummary("temperature", "span " + F(r.temp_span_c, 4) + " degC, offsets of order " +
                                          std::to_string(r.accel_temp_order) + " (accel) and " +
                                          std::to_string(r.gyro_temp_order) + " (gyro) about " +
                                          F(r.temp_ref_c, 4) + " degC");
   }
-  report.AddSummary("quality gate", r.gate_passed ? "passed" : "FAILED");
-  report.AddSummary("time", r.elapsed_ms, "ms", 4);
-  for (const auto& f : r.gate_failures) report.AddWarning("gate: " + f);
-  for (const auto& w : r.warnings) report.AddWarning(w);
-  for (const auto& n : r.notes) report.AddNote(n);
+  report->AddSummary("time", r.elapsed_ms, "ms", 4);
+  for (const auto& f : r.checks.Failures()) report->AddWarning("gate: " + f);
+  for (const auto& w : r.warnings) report->AddWarning(w);
+  for (const auto& n : r.notes) report->AddNote(n);
+}
 
+void AddDetection(const Capture& capture, const ImuCalibrationResult& r,
+                  const ImuCalibrationOptions& o, Report* report) {
   // Static detection over the calibrated accelerometer norm.
-  report.AddSection("Static intervals");
+  report->AddSection("Static intervals");
   {
     const Triad a = capture.GetTriad('a');
     const bool has_temp = capture.Has("temp");
@@ -89,7 +97,7 @@ Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
     for (const auto& iv : r.intervals) plot.shaded.push_back({iv.t_begin, iv.t_end, "static"});
     plot.caption = "Shaded: the static intervals at the chosen threshold (" +
                    std::to_string(r.intervals.size()) + "); the first is the initial rest.";
-    report.AddPlot(std::move(plot));
+    report->AddPlot(std::move(plot));
   }
   {
     Table sweep;
@@ -102,10 +110,12 @@ Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
     }
     sweep.caption = "Each multiplier of the rest period's variance gives a set of intervals and an "
                     "accelerometer fit; the lowest chi-square per degree of freedom wins.";
-    report.AddTable(std::move(sweep));
+    report->AddTable(std::move(sweep));
   }
+}
 
-  report.AddSection("Accelerometer: norm residual per pose");
+void AddAccelResiduals(const ImuCalibrationResult& r, Report* report) {
+  report->AddSection("Accelerometer: norm residual per pose");
   {
     // Before and after differ by orders of magnitude: one plot each, side by side.
     BarPlot before, after;
@@ -127,29 +137,33 @@ Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
     after.series = {a};
     after.caption = "RMS " + F(1e3 * r.accel_rms_after, 3) + " mm/s^2; the noise of one pose mean is "
                     "about the per-sample noise over sqrt(samples).";
-    report.AddPlot(std::move(before));
-    report.AddPlot(std::move(after));
+    report->AddPlot(std::move(before));
+    report->AddPlot(std::move(after));
   }
-  if (r.gyro_fitted) {
-    report.AddSection("Gyroscope: gravity direction after each motion");
-    BarPlot bars;
-    bars.title = "Angle between integrated and measured gravity direction per motion";
-    bars.x_label = "motion (start time, s)";
-    bars.y_label = "direction error (deg)";
-    BarSeries before{r.gyro_counts ? "before (common scale, rest bias)" : "before (rest bias)",
-                     {}, ""};
-    BarSeries after{"after", {}, ""};
-    for (const auto& s : r.segments) {
-      bars.categories.push_back(F(s.t_begin, 4));
-      before.values.push_back(s.before_deg);
-      after.values.push_back(s.after_deg);
-    }
-    bars.series = {before, after};
-    bars.log_y = true;
-    report.AddPlot(std::move(bars));
-  }
+}
 
-  report.AddSection("Parameters");
+void AddGyroResiduals(const ImuCalibrationResult& r, Report* report) {
+  if (!r.gyro_fitted) return;
+  report->AddSection("Gyroscope: gravity direction after each motion");
+  BarPlot bars;
+  bars.title = "Angle between integrated and measured gravity direction per motion";
+  bars.x_label = "motion (start time, s)";
+  bars.y_label = "direction error (deg)";
+  BarSeries before{r.gyro_counts ? "before (common scale, rest bias)" : "before (rest bias)",
+                   {}, ""};
+  BarSeries after{"after", {}, ""};
+  for (const auto& s : r.segments) {
+    bars.categories.push_back(F(s.t_begin, 4));
+    before.values.push_back(s.before_deg);
+    after.values.push_back(s.after_deg);
+  }
+  bars.series = {before, after};
+  bars.log_y = true;
+  report->AddPlot(std::move(bars));
+}
+
+void AddParameters(const ImuCalibrationResult& r, Report* report) {
+  report->AddSection("Parameters");
   {
     Table params;
     params.title = "Estimated parameters (1-sigma from ceres::Covariance)";
@@ -160,14 +174,28 @@ Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
     params.caption = "misalignment_ij is the entry (i, j) of T (a small angle in rad); scale_i is "
                      "the diagonal of K in calibrated units per raw unit. Sigmas are scaled by "
                      "max(1, chi2/dof) of their sensor.";
-    report.AddTable(std::move(params));
+    report->AddTable(std::move(params));
     Table trims;
     trims.title = "Trim: calibrated = matrix * (raw - offset)";
     trims.headers = {"sensor", "matrix col 1", "matrix col 2", "matrix col 3", "offset"};
     MatrixRows("accelerometer", r.accel, &trims);
     if (r.gyro_fitted) MatrixRows("gyroscope", r.gyro, &trims);
-    report.AddTable(std::move(trims));
+    report->AddTable(std::move(trims));
   }
+}
+
+}  // namespace
+
+Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& r,
+                      const ImuCalibrationOptions& o) {
+  Report report("Accelerometer and gyroscope calibration");
+  report.SetSubtitle(capture.source);
+  AddVerdictAndChecks(r, &report);
+  AddSummaries(capture, r, &report);
+  AddDetection(capture, r, o, &report);
+  AddAccelResiduals(r, &report);
+  AddGyroResiduals(r, &report);
+  AddParameters(r, &report);
   return report;
 }
 

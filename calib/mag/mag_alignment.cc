@@ -8,6 +8,7 @@
 #include <ceres/ceres.h>
 
 #include "mag_internal.h"
+#include "trimlab/calib/static_detector.h"
 #include "trimlab/problems/mag_accel_dip.h"
 
 namespace trimlab::calib::internal {
@@ -22,6 +23,24 @@ struct RestPose {
   int samples = 0;
 };
 
+// The static detector's options for the rest poses: the accelerometer's window standard deviation
+// below rest_max_relative_std of the median |a| and each |a| within 5 % of it, and, with a
+// gyroscope, its window variance at most kGyroQuietMultiplier times the capture's quietest
+// windows (a turn about the vertical hardly moves the accelerometer but spins the field).
+constexpr double kGyroQuietMultiplier = 10.0;
+
+StaticDetectorOptions RestDetectorOptions(size_t window, double g, const MagOptions& options) {
+  StaticDetectorOptions d;
+  d.half_window = window / 2;
+  d.truncated_edges = true;
+  d.statistic = StillnessStatistic::kRelativeStd;
+  d.accel_reference = g;
+  d.accel_limit = options.rest_max_relative_std;
+  d.accel_norm_tolerance = 0.05;
+  d.min_samples = window;
+  return d;
+}
+
 std::vector<RestPose> FindRestPoses(const Capture& capture, const MagParams& params,
                                     const std::vector<uint8_t>& rejected, const MagOptions& options) {
   const Triad acc = capture.GetTriad('a');
@@ -34,56 +53,42 @@ std::vector<RestPose> FindRestPoses(const Capture& capture, const MagParams& par
       rate > 0 ? std::max<size_t>(5, static_cast<size_t>(std::lround(options.rest_window_s * rate)))
                : 25;
   if (n < window) return poses;
+  std::vector<Eigen::Vector3d> a(n), gyro;
+  for (size_t i = 0; i < n; ++i) a[i] = acc[i];
   std::vector<double> norms(n);
-  for (size_t i = 0; i < n; ++i) norms[i] = acc[i].norm();
-  std::vector<double> sorted = norms;
-  std::nth_element(sorted.begin(), sorted.begin() + n / 2, sorted.end());
-  const double g = sorted[n / 2];
+  for (size_t i = 0; i < n; ++i) norms[i] = a[i].norm();
+  std::nth_element(norms.begin(), norms.begin() + n / 2, norms.end());
+  const double g = norms[n / 2];
   if (!(g > 0)) return poses;
-
-  // Prefix sums for windowed means and variances.
-  std::vector<Eigen::Vector3d> s1(n + 1, Eigen::Vector3d::Zero()), s2(n + 1, Eigen::Vector3d::Zero());
-  for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3d a = acc[i];
-    s1[i + 1] = s1[i] + a;
-    s2[i + 1] = s2[i] + a.cwiseProduct(a);
+  if (capture.HasTriad('g')) {
+    const Triad w = capture.GetTriad('g');
+    gyro.resize(n);
+    for (size_t i = 0; i < n; ++i) gyro[i] = w[i];
   }
-  std::vector<uint8_t> rest(n, 0);
-  const size_t half = window / 2;
-  for (size_t i = 0; i < n; ++i) {
-    const size_t lo = i >= half ? i - half : 0;
-    const size_t hi = std::min(n, i + half + 1);
-    const double count = static_cast<double>(hi - lo);
-    const Eigen::Vector3d mean = (s1[hi] - s1[lo]) / count;
-    const Eigen::Vector3d var = (s2[hi] - s2[lo]) / count - mean.cwiseProduct(mean);
-    const double sd = std::sqrt(std::max(0.0, var.sum()));
-    rest[i] = sd < options.rest_max_relative_std * g && std::fabs(norms[i] - g) < 0.05 * g;
+  const std::vector<Eigen::Vector3d>* gp = gyro.empty() ? nullptr : &gyro;
+  StaticDetectorOptions detector = RestDetectorOptions(window, g, options);
+  const WindowStatistics stats = ComputeWindowStatistics(a, gp, detector);
+  if (gp != nullptr) {
+    detector.gyro_variance_limit =
+        kGyroQuietMultiplier *
+        QuietLevel(stats, stats.gyro_variance, 0.05, std::max(QuantisationVarianceFloor(gyro), 1e-300));
   }
-  size_t i = 0;
-  while (i < n) {
-    if (!rest[i]) {
-      ++i;
-      continue;
-    }
-    size_t j = i;
-    while (j < n && rest[j]) ++j;
-    if (j - i >= window) {
-      Eigen::Vector3d a_sum = Eigen::Vector3d::Zero(), u_sum = Eigen::Vector3d::Zero();
-      int used = 0;
-      for (size_t k = i; k < j; ++k) {
-        a_sum += acc[k];
-        if (k < rejected.size() && rejected[k]) continue;
-        const Eigen::Vector3d c = params.matrix * (mag[k] - params.offset);
-        if (c.squaredNorm() > 0) {
-          u_sum += c.normalized();
-          ++used;
-        }
-      }
-      if (used * 2 >= static_cast<int>(j - i) && u_sum.squaredNorm() > 0 && a_sum.squaredNorm() > 0) {
-        poses.push_back({a_sum.normalized(), u_sum.normalized(), used});
+  for (const StillInterval& run : FindStillIntervals(stats, a, gp, detector)) {
+    const size_t i = run.begin, j = run.end;
+    Eigen::Vector3d a_sum = Eigen::Vector3d::Zero(), u_sum = Eigen::Vector3d::Zero();
+    int used = 0;
+    for (size_t k = i; k < j; ++k) {
+      a_sum += a[k];
+      if (k < rejected.size() && rejected[k]) continue;
+      const Eigen::Vector3d c = params.matrix * (mag[k] - params.offset);
+      if (c.squaredNorm() > 0) {
+        u_sum += c.normalized();
+        ++used;
       }
     }
-    i = j;
+    if (used * 2 >= static_cast<int>(j - i) && u_sum.squaredNorm() > 0 && a_sum.squaredNorm() > 0) {
+      poses.push_back({a_sum.normalized(), u_sum.normalized(), used});
+    }
   }
   return poses;
 }

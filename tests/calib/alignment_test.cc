@@ -1,6 +1,7 @@
 // Wahba on Ceres (covariance against the analytic one, robust loss, Monte Carlo consistency) and
 // the mounting alignment (known rotation recovered from simulated poses within the predicted
-// sigma; degenerate, non-static, out-of-capture and malformed poses refused with their line).
+// sigma; degenerate, non-static and out-of-capture poses refused with their line; the POSES.csv
+// reader itself: tests/datasets/poses_test.cc).
 #include "trimlab/calib/alignment.h"
 
 #include <cmath>
@@ -15,6 +16,8 @@
 
 namespace trimlab::calib {
 namespace {
+
+using datasets::ParsePosesCsv;
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = 180.0 / kPi;
@@ -57,7 +60,7 @@ TEST(SolveWahbaCeres, CovarianceMatchesTheAnalyticInformationInverse) {
     const Quat<double> q_true = AngleAxisToQuat<double>(RandomUnit(&rng), 0.7 * trial);
     const auto pairs = NoisyPairs(q_true, 4 + 5 * trial, &rng, 1e-3, 2e-2);
     WahbaCeresOptions options;
-    options.loss = AlignLoss::kNone;
+    options.loss = RobustLoss::None();
     WahbaCeresResult r;
     ASSERT_TRUE(SolveWahbaCeres(pairs, options, &r).ok());
     ASSERT_TRUE(r.covariance_ok);
@@ -90,8 +93,7 @@ TEST(SolveWahbaCeres, ErrorsAreConsistentWithTheCovarianceOverAMonteCarloRun) {
     const Quat<double> q_true = AngleAxisToQuat<double>(RandomUnit(&rng), 3.0 * run / runs);
     const auto pairs = NoisyPairs(q_true, 6, &rng, 2e-3, 1e-2);
     WahbaCeresOptions options;
-    options.loss = AlignLoss::kHuber;  // inliers only: Huber is quadratic for them
-    options.loss_scale = 5.0;
+    options.loss = RobustLoss::Huber(5.0);  // inliers only: Huber is quadratic for them
     WahbaCeresResult r;
     ASSERT_TRUE(SolveWahbaCeres(pairs, options, &r).ok());
     ASSERT_TRUE(r.covariance_ok);
@@ -111,8 +113,8 @@ TEST(SolveWahbaCeres, RobustLossDownweightsAnOutlier) {
   pairs[7].v_sensor = QuatRotate<double>(AngleAxisToQuat<double>(RandomUnit(&rng), 20.0 / kDeg),
                                          pairs[7].v_sensor);
   WahbaCeresOptions plain, robust;
-  plain.loss = AlignLoss::kNone;
-  robust.loss = AlignLoss::kCauchy;
+  plain.loss = RobustLoss::None();
+  robust.loss = RobustLoss::Cauchy();
   WahbaCeresResult a, b;
   ASSERT_TRUE(SolveWahbaCeres(pairs, plain, &a).ok());
   ASSERT_TRUE(SolveWahbaCeres(pairs, robust, &b).ok());
@@ -383,7 +385,7 @@ TEST(AlignMounting, QualityGateNamesAPoseWithAWrongUpDirection) {
   EXPECT_TRUE(good.passed());
   EXPECT_TRUE(AlignQualityStatus(good).ok());
   // The fixture's pose 3 is really tilted by 6 deg from what the table says.
-  parsed[2].up_product = Eigen::Vector3d(0, std::cos(6 / kDeg), std::sin(6 / kDeg));
+  parsed[2].up = Eigen::Vector3d(0, std::cos(6 / kDeg), std::sin(6 / kDeg));
   AlignResult bad;
   ASSERT_TRUE(AlignMounting(capture, parsed, "POSES.csv", AlignOptions(), &bad).ok());
   EXPECT_FALSE(bad.passed());
@@ -428,37 +430,6 @@ TEST(AlignMounting, JsonHoldsTheRotationQuaternionSigmasAndResiduals) {
   EXPECT_EQ(j["inputs"]["capture"], "CAP.csv");
   const std::string html = BuildAlignReport("CAP.csv", "POSES.csv", r).ToHtml();
   EXPECT_NE(html.find("Residual per pose"), std::string::npos);
-}
-
-TEST(ParsePosesCsv, RefusesMalformedTablesNamingTheLine) {
-  std::vector<AlignPose> poses;
-  struct Case {
-    const char* text;
-    const char* expect;
-  };
-  const Case cases[] = {
-      {"start,end,ux,uy\n0,1,0,0\n", "missing column 'uz'"},
-      {"start,end,ux,uy,uz,name\n0,1,0,0,1,2\n", "P.csv:1: unknown column 'name'"},
-      {"start,end,ux,uy,uz,mx\n0,1,0,0,1,2\n", "P.csv:1: a field direction needs all three"},
-      {"start,end,ux,uy,uz\n0,1,0,0,1\n\n2,1,0,0,1\n", "P.csv:4: the interval must have end > start"},
-      {"start,end,ux,uy,uz\n# c\n0,1,0,0,0\n", "P.csv:3: the up direction ux,uy,uz is zero"},
-      {"start,end,ux,uy,uz\n0,1,0,0,x\n", "P.csv:2: column 'uz': 'x' is not a number"},
-      {"start,end,ux,uy,uz\n0,1,0,0\n", "P.csv:2: expected 5 fields"},
-      {"start,end,ux,uy,uz,mx,my,mz\n0,1,0,0,1,0,0,-2\n", "P.csv:2: the field direction mx,my,mz is parallel"},
-      {"start,end,ux,uy,uz\n", "header only"},
-  };
-  for (const Case& c : cases) {
-    const Status s = ParsePosesCsv(c.text, "P.csv", &poses);
-    EXPECT_EQ(s.code(), StatusCode::kInvalidInput) << c.text;
-    EXPECT_NE(s.message().find(c.expect), std::string::npos) << s.message();
-  }
-  ASSERT_TRUE(ParsePosesCsv("start,end,ux,uy,uz,mx,my,mz\n0,1,0,0,2,0,0,0\n1,2,1,0,0,0,1,-1\n",
-                            "P.csv", &poses).ok());
-  ASSERT_EQ(poses.size(), 2u);
-  EXPECT_FALSE(poses[0].has_field);
-  EXPECT_TRUE(poses[1].has_field);
-  EXPECT_LT((poses[0].up_product - Eigen::Vector3d::UnitZ()).norm(), 1e-15);
-  EXPECT_LT((poses[1].field_product - Eigen::Vector3d(0, 1, -1).normalized()).norm(), 1e-15);
 }
 
 }  // namespace

@@ -144,7 +144,7 @@ TEST(ImuCalibration, SiRoundTripRecoversEveryParameter) {
   EXPECT_LT(r.gyro_cost_per_dof, 1.6);
   ExpectRecovered("accelerometer", r.accel_params, TruthOf(config.accel), AccelBound(1.0));
   ExpectRecovered("gyroscope", r.gyro_params, TruthOf(config.gyro), GyroBound(1.0));
-  EXPECT_TRUE(r.gate_passed);
+  EXPECT_TRUE(r.passed());
   EXPECT_LT(r.accel_rms_after, r.accel_rms_before);
   EXPECT_LT(r.gyro_rms_after_deg, r.gyro_rms_before_deg);
 }
@@ -165,7 +165,7 @@ TEST(ImuCalibration, CountsRoundTripRecoversEveryParameter) {
   ExpectRecovered("gyroscope", r.gyro_params, TruthOf(config.gyro), GyroBound(config.gyro.lsb));
   // Offsets near 32768 counts came out of the data alone.
   EXPECT_NEAR(r.accel.offset.x(), 32768.0, 200.0);
-  EXPECT_TRUE(r.gate_passed);
+  EXPECT_TRUE(r.passed());
 }
 
 TEST(ImuCalibration, QuietIntegerSensorIsNotMistakenForMotion) {
@@ -190,7 +190,7 @@ TEST(ImuCalibration, RobustLossOnCleanDataKeepsTheEstimate) {
   sim::SimConfig config;
   const Capture capture = Simulate("imu-poses", 3, &config, Short);
   ImuCalibrationOptions options;
-  options.loss = ImuRobustLoss::kCauchy;
+  options.loss = RobustLoss::Cauchy();
   ImuCalibrationResult r;
   const Status s = CalibrateImu(capture, options, &r);
   ASSERT_TRUE(s.ok()) << s.message();
@@ -501,11 +501,78 @@ TEST(ImuCalibration, PoseFileFixtureWithGyroscope) {
   const Eigen::Matrix3d g_true = r_fb * spec.gyro_matrix;
   EXPECT_LT((r.gyro.matrix - g_true).cwiseAbs().maxCoeff(), 2e-3);
   EXPECT_LT((r.gyro.offset - spec.gyro_offset).cwiseAbs().maxCoeff(), 2e-4);
+  // With the poses' intervals (POSES.csv start,end) each detected interval must overlap its pose;
+  // the intervals found are those times, so the same result comes back.
+  ImuCalibrationOptions timed = options;
+  for (const StaticInterval& iv : r.intervals) timed.fixture_intervals.emplace_back(iv.t_begin, iv.t_end);
+  for (std::size_t k = 0; k < timed.fixture_directions.size(); ++k) timed.fixture_lines.push_back(int(k) + 2);
+  timed.fixture_name = "POSES.csv";
+  ImuCalibrationResult rt;
+  ASSERT_TRUE(CalibrateImu(capture, timed, &rt).ok());
+  EXPECT_TRUE(rt.gyro.matrix.isApprox(r.gyro.matrix, 1e-12));
+  // Rows out of order: pose 3's interval is pose 4's; the error names its line.
+  std::swap(timed.fixture_intervals[2], timed.fixture_intervals[3]);
+  const Status swapped = CalibrateImu(capture, timed, &rt);
+  ASSERT_EQ(swapped.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(swapped.message().find("POSES.csv:4: pose 3"), std::string::npos) << swapped.message();
   // A pose list of the wrong length is refused with both counts.
   options.fixture_directions.pop_back();
   const Status bad = CalibrateImu(capture, options, &r);
   ASSERT_EQ(bad.code(), StatusCode::kInvalidInput);
   EXPECT_NE(bad.message().find("pose file lists 11"), std::string::npos) << bad.message();
+}
+
+TEST(ImuCalibration, ResultsDoNotDependOnTheTimeOrigin) {
+  // The same capture with its clock starting at -1000 s (and at +1e5 s) calibrates as at 0.
+  sim::SimConfig config;
+  const Capture capture = Simulate("imu-poses", 6, &config, Short);
+  ImuCalibrationResult r0;
+  ASSERT_TRUE(CalibrateImu(capture, ImuCalibrationOptions(), &r0).ok());
+  for (const double origin : {-1000.0, 1e5}) {
+    Capture shifted = capture;
+    std::vector<double> t = capture.Column("t");
+    const double t_first = t.front();
+    for (double& x : t) x += origin - t_first;
+    shifted.SetColumn("t", t);
+    ImuCalibrationResult r;
+    ASSERT_TRUE(CalibrateImu(shifted, ImuCalibrationOptions(), &r).ok()) << origin;
+    ASSERT_EQ(r.intervals.size(), r0.intervals.size()) << origin;
+    EXPECT_EQ(r.chosen_multiplier, r0.chosen_multiplier);
+    for (std::size_t i = 0; i < r.intervals.size(); ++i) {
+      EXPECT_EQ(r.intervals[i].begin, r0.intervals[i].begin) << origin << " interval " << i;
+      EXPECT_EQ(r.intervals[i].end, r0.intervals[i].end) << origin << " interval " << i;
+      EXPECT_NEAR(r.intervals[i].t_begin - origin, r0.intervals[i].t_begin - t_first, 1e-6);
+    }
+    // Only the rounding of t differs (1e-13 s at -1000 s, 1e-11 s at 1e5 s): parameters agree to
+    // far below their sigmas.
+    ASSERT_EQ(r.accel_params.size(), r0.accel_params.size());
+    for (std::size_t k = 0; k < r.accel_params.size(); ++k) {
+      EXPECT_NEAR(r.accel_params[k].value, r0.accel_params[k].value,
+                  1e-6 * r0.accel_params[k].sigma + 1e-12)
+          << origin << " " << r.accel_params[k].name;
+    }
+    ASSERT_EQ(r.gyro_params.size(), r0.gyro_params.size());
+    for (std::size_t k = 0; k < r.gyro_params.size(); ++k) {
+      EXPECT_NEAR(r.gyro_params[k].value, r0.gyro_params[k].value,
+                  1e-3 * r0.gyro_params[k].sigma + 1e-12)
+          << origin << " " << r.gyro_params[k].name;
+    }
+    EXPECT_EQ(r.passed(), r0.passed());
+  }
+}
+
+TEST(ImuCalibration, RefusesAWindowOfTooFewSamples) {
+  sim::SimConfig config;
+  const Capture capture = Simulate("imu-poses", 3, &config, Short);
+  ImuCalibrationOptions options;
+  options.window_seconds = 1e-9;
+  ImuCalibrationResult r;
+  const Status s = CalibrateImu(capture, options, &r);
+  ASSERT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find("fewer than 5 samples"), std::string::npos) << s.message();
+  options.loss = RobustLoss::Huber(-1.0);
+  options.window_seconds = 1.0;
+  EXPECT_EQ(CalibrateImu(capture, options, &r).code(), StatusCode::kInvalidInput);
 }
 
 TEST(ImuCalibration, GateRejectsImplausibleScale) {
@@ -516,10 +583,23 @@ TEST(ImuCalibration, GateRejectsImplausibleScale) {
     c->accel.trim.matrix *= 1.0 / 1.2;
   });
   ImuCalibrationResult r;
-  const Status s = CalibrateImu(capture, ImuCalibrationOptions(), &r);
+  // The fit ran: Ok, with the failed gate as data (the checks).
+  ASSERT_TRUE(CalibrateImu(capture, ImuCalibrationOptions(), &r).ok());
+  const Status s = GateStatus(r, capture.source);
   ASSERT_EQ(s.code(), StatusCode::kQualityFailed) << s.message();
-  EXPECT_FALSE(r.gate_passed);
+  EXPECT_FALSE(r.passed());
+  EXPECT_EQ(GateExitCode(r), 1);
   EXPECT_NE(s.message().find("accelerometer scale_"), std::string::npos) << s.message();
+  const Check* scale = r.checks.Find("accelerometer_scale_x_error_percent");
+  ASSERT_NE(scale, nullptr);
+  EXPECT_FALSE(scale->passed);
+  EXPECT_NEAR(scale->value, 20.0, 0.5);
+  EXPECT_DOUBLE_EQ(scale->limit, 10.0);
+  EXPECT_LT(scale->margin(), 0.0);
+  // The trim sections are there for --force to write.
+  const nlohmann::json sections = ImuTrimSections(r, ImuCalibrationOptions());
+  EXPECT_TRUE(sections.contains("accelerometer"));
+  EXPECT_TRUE(sections.contains("gyroscope"));
   // The result is complete, so --force can still write it.
   EXPECT_TRUE(r.accel.present);
   EXPECT_NEAR(r.accel_scale.x(), config.accel.trim.matrix(0, 0), 1e-3);

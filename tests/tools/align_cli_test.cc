@@ -155,6 +155,59 @@ TEST(AlignCli, QualityGateExitsOneAndWritesNothingUnlessForced) {
   EXPECT_FALSE(j["quality"]["passed"].get<bool>());
 }
 
+TEST(AlignCli, NewFlagNamesOldAliasesAndTheCommandsOwnHelp) {
+  const AlignFiles s = MakeFiles("names");
+  const std::string out = TempPath("align_names.json"), old_out = TempPath("align_names_old.json");
+  const std::string base = "align --input " + s.capture + " --poses " + s.poses;
+  CliResult r = RunCli(base + " --output " + out +
+                       " --max-pose-residual-deg 10 --max-align-sigma-deg 10 --loss cauchy --loss-scale 2");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(r.out.find("deprecated"), std::string::npos) << r.out;
+  r = RunCli(base + " --output " + old_out +
+             " --max-pose-residual 10 --max-align-sigma 10 --align-loss cauchy --loss-scale 2");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("--align-loss is deprecated"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--max-pose-residual is deprecated"), std::string::npos) << r.out;
+  const nlohmann::json a = nlohmann::json::parse(ReadText(out));
+  const nlohmann::json b = nlohmann::json::parse(ReadText(old_out));
+  EXPECT_EQ(a["rotation_matrix"], b["rotation_matrix"]);
+  EXPECT_EQ(a["solver"]["loss"], "cauchy");
+  EXPECT_EQ(a["solver"]["loss_scale"], 2.0);
+  // The checks are in ALIGN.json with value, limit and margin.
+  ASSERT_TRUE(a["quality"]["checks"].is_array());
+  ASSERT_GE(a["quality"]["checks"].size(), 3u);
+  EXPECT_EQ(a["quality"]["checks"][0]["name"], "max_up_residual_deg");
+  EXPECT_DOUBLE_EQ(a["quality"]["checks"][0]["limit"].get<double>(), 10.0);
+  EXPECT_GT(a["quality"]["checks"][0]["margin"].get<double>(), 0.0);
+  // The default loss of align is huber (not mag's cauchy), and --force speaks of align alone.
+  const CliResult help = RunCli("align --help");
+  EXPECT_NE(help.out.find("direction residuals (default: huber)"), std::string::npos) << help.out;
+  const auto force = help.out.find("--force");
+  ASSERT_NE(force, std::string::npos);
+  const std::string force_text = help.out.substr(force, help.out.find("\n  --", force + 3) - force);
+  EXPECT_NE(force_text.find("ALIGN.json"), std::string::npos) << force_text;
+  EXPECT_EQ(force_text.find("mag"), std::string::npos) << force_text;
+  EXPECT_EQ(force_text.find("imu"), std::string::npos) << force_text;
+}
+
+TEST(AlignCli, ZeroPoseSigmasAndBadLossesExitTwoWithoutWriting) {
+  // A sigma of 0 once wrote non-finite numbers into ALIGN.json: refused, nothing written.
+  const AlignFiles s = MakeFiles("sigma");
+  const std::string out = TempPath("align_sigma.json");
+  std::remove(out.c_str());
+  const std::string base = "align --input " + s.capture + " --trim " + s.trim + " --poses " +
+                           s.poses + " --output " + out;
+  for (const std::string& bad :
+       {std::string(" --pose-up-sigma 0"), std::string(" --pose-up-sigma-deg 0"),
+        std::string(" --pose-field-sigma-deg 0"), std::string(" --pose-up-sigma-deg nan"),
+        std::string(" --loss maybe"), std::string(" --loss-scale -2"),
+        std::string(" --pose-up-sigma 0.1 --pose-up-sigma-deg 0.1")}) {
+    const CliResult r = RunCli(base + bad);
+    EXPECT_EQ(r.exit_code, 2) << bad << "\n" << r.out;
+    EXPECT_FALSE(Exists(out)) << bad;
+  }
+}
+
 TEST(AlignCli, DegenerateMalformedAndNonStaticPosesExitTwo) {
   const AlignFiles s = MakeFiles("bad");
   const std::string out = TempPath("align_bad.json");

@@ -137,7 +137,15 @@ TEST(ImuCli, OptionErrorsExitTwo) {
   for (const std::string& bad :
        {std::string(" --robust-loss maybe"), std::string(" --raw-units furlongs"),
         std::string(" --gravity -1"), std::string(" --fixture /nonexistent/poses.csv"),
-        std::string(" --rest-seconds 0"), std::string(" --no-such-flag 1")}) {
+        std::string(" --rest-seconds 0"), std::string(" --no-such-flag 1"),
+        std::string(" --loss maybe"), std::string(" --loss-scale -1"), std::string(" --rest-s 0"),
+        // A window of a fraction of a sample wrote non-finite numbers once: refused.
+        std::string(" --window-s 1e-9"), std::string(" --window-seconds 1e-9"),
+        // Sensitivities no sensor has (they failed the gate with exit 1 once).
+        std::string(" --accel-lsb-per-g 1e-300"), std::string(" --accel-lsb-per-g 1e300"),
+        std::string(" --gyro-lsb-per-dps 1e-9"),
+        // An old name and its new one together.
+        std::string(" --rest-s 30 --rest-seconds 30")}) {
     const CliResult r = RunCli(base + bad);
     EXPECT_EQ(r.exit_code, 2) << bad << "\n" << r.out;
     EXPECT_TRUE(ReadText(out).empty()) << bad;
@@ -153,6 +161,30 @@ TEST(ImuCli, RestLongerThanTheCaptureSaysSo) {
       RunCli("imu --input " + GoodCapture() + " --output " + out + " --rest-seconds 5000");
   EXPECT_EQ(r.exit_code, 2) << r.out;
   EXPECT_NE(r.out.find("rest period"), std::string::npos) << r.out;
+  // The old name still works, with a deprecation note; the new one says the same.
+  EXPECT_NE(r.out.find("--rest-seconds is deprecated"), std::string::npos) << r.out;
+  const CliResult n = RunCli("imu --input " + GoodCapture() + " --output " + out + " --rest-s 5000");
+  EXPECT_EQ(n.exit_code, 2) << n.out;
+  EXPECT_NE(n.out.find("rest period"), std::string::npos) << n.out;
+  EXPECT_EQ(n.out.find("deprecated"), std::string::npos) << n.out;
+}
+
+TEST(ImuCli, LossFlagsAndTheirOldNameGiveTheSameTrim) {
+  const std::string a = TempPath("imu_loss_new.json"), b = TempPath("imu_loss_old.json");
+  const std::string base = "imu --quiet --input " + GoodCapture() + " --device-id d1";
+  const CliResult r1 = RunCli(base + " --output " + a + " --loss huber --loss-scale 4");
+  ASSERT_EQ(r1.exit_code, 0) << r1.out;
+  const CliResult r2 = RunCli(base + " --output " + b + " --robust-loss huber --loss-scale 4");
+  ASSERT_EQ(r2.exit_code, 0) << r2.out;
+  const nlohmann::json ja = ReadJson(a), jb = ReadJson(b);
+  EXPECT_EQ(ja["accelerometer"]["matrix"], jb["accelerometer"]["matrix"]);
+  EXPECT_EQ(ja["accelerometer"]["provenance"]["options"]["loss"], "huber");
+  EXPECT_EQ(ja["accelerometer"]["provenance"]["options"]["loss_scale"], 4.0);
+  // --help is the command's own: its loss default, and --force without other commands' words.
+  const CliResult help = RunCli("imu --help");
+  EXPECT_NE(help.out.find("robust loss on the whitened residuals of both sensors (default: none)"),
+            std::string::npos)
+      << help.out;
 }
 
 }  // namespace

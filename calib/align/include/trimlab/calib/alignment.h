@@ -10,9 +10,10 @@
 //     Each pose gives the mean calibrated accelerometer direction over its interval (up in the
 //     sensor frame) and, with mx,my,mz, the mean magnetometer direction; both are pairs of (a).
 //
-// Errors follow the three tiers: bad POSES.csv, intervals outside the capture or not static, and
-// poses that do not fix all three axes are kInvalidInput naming the file and line; a fit whose
-// residuals or uncertainty exceed the gate is reported by AlignQualityStatus (kQualityFailed).
+// The pipeline contract (trimlab/calib/pipeline.h): intervals outside the capture or not static,
+// and poses that do not fix all three axes are kInvalidInput naming the file and line; a fit that
+// ran returns Ok and its gate is result.checks (residuals and uncertainty against their limits).
+// POSES.csv is read by trimlab/datasets/poses.h.
 #pragma once
 
 #include <string>
@@ -21,8 +22,11 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "trimlab/calib/pipeline.h"
 #include "trimlab/calib/report.h"
+#include "trimlab/calib/robust_loss.h"
 #include "trimlab/datasets/capture.h"
+#include "trimlab/datasets/poses.h"
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/wahba.h"
 
@@ -30,10 +34,9 @@ namespace trimlab::calib {
 
 // ---- (a) Wahba on Ceres ------------------------------------------------------------------------
 
-enum class AlignLoss { kNone, kHuber, kCauchy };
-// "none", "huber", "cauchy".
-Status ParseAlignLoss(const std::string& name, AlignLoss* loss);
-const char* AlignLossName(AlignLoss loss);
+// The robust loss starts at this many whitened units (multiples of each pair's sigma) unless
+// RobustLoss::scale says otherwise.
+constexpr double kAlignDefaultLossScale = 3.0;
 
 // One measured/reference direction pair. Lengths do not matter (both are normalised).
 struct DirectionPair {
@@ -43,9 +46,7 @@ struct DirectionPair {
 };
 
 struct WahbaCeresOptions {
-  AlignLoss loss = AlignLoss::kHuber;
-  // Where the robust loss starts, in whitened units (multiples of each pair's sigma).
-  double loss_scale = 3.0;
+  RobustLoss loss = RobustLoss::Huber();  // scale 0: kAlignDefaultLossScale
   // Closed form for the initial guess (estimators/wahba.h).
   WahbaMethod initial_method = WahbaMethod::kSvd;
   int max_iterations = 100;
@@ -81,21 +82,9 @@ Status SolveWahbaCeres(const std::vector<DirectionPair>& pairs, const WahbaCeres
 
 // ---- (b) mounting alignment -------------------------------------------------------------------
 
-// One row of POSES.csv (docs/alignment.md): a static interval and the product-frame directions.
-struct AlignPose {
-  int line = 0;  // line in the poses file (1-based), for messages
-  double start_s = 0, end_s = 0;
-  Eigen::Vector3d up_product = Eigen::Vector3d::UnitZ();  // unit: where the accelerometer points
-  bool has_field = false;
-  Eigen::Vector3d field_product = Eigen::Vector3d::Zero();  // unit, when has_field
-};
-
-// Parses POSES.csv text (as read from `name`) with the strict capture CSV reader: columns
-// start,end,ux,uy,uz and optionally all of mx,my,mz (a row of mx = my = mz = 0 gives no field for
-// that pose); any other column, start >= end, a zero up vector or a partial field is an error
-// naming "<name>:<line>".
-Status ParsePosesCsv(const std::string& text, const std::string& name, std::vector<AlignPose>* poses);
-Status ReadPosesCsv(const std::string& path, std::vector<AlignPose>* poses);
+// One row of POSES.csv (trimlab/datasets/poses.h): the interval and the product-frame up (and
+// optionally field) direction.
+using AlignPose = datasets::Pose;
 
 struct AlignOptions {
   // An interval is static when the accelerometer's standard deviation (square root of the summed
@@ -106,11 +95,13 @@ struct AlignOptions {
   // quadrature to the measured noise of each mean direction.
   double up_sigma_deg = 0.1;
   double field_sigma_deg = 1.0;
+  // With a gyroscope (gx gy gz), an interval is static only when its gyroscope variance norm is at
+  // most this many times the capture's quietest windows (static detector, QuietLevel).
+  double max_gyro_quiet_ratio = 10.0;
   // Observability: at least two reference directions (up or field) at least this angle apart as
   // lines (parallel and antiparallel directions fix the same two axes only).
   double min_spread_deg = 5.0;
-  AlignLoss loss = AlignLoss::kHuber;
-  double loss_scale = 3.0;  // whitened units
+  RobustLoss loss = RobustLoss::Huber();  // scale 0: kAlignDefaultLossScale (whitened units)
   // Inflate the covariance by chi2 / dof when that exceeds 1 (the residuals show more scatter
   // than the sigmas above predict).
   bool scale_by_residuals = true;
@@ -127,6 +118,7 @@ struct AlignPoseResult {
   int samples = 0;
   Eigen::Vector3d up_sensor = Eigen::Vector3d::Zero();  // mean accelerometer direction (unit)
   double accel_relative_std = 0;                          // the static test value
+  double gyro_quiet_ratio = 0;  // gyroscope variance / the capture's quiet level (0: no gyro)
   double up_sigma_deg = 0;        // the pair's sigma (measured noise + up_sigma_deg)
   double up_residual_deg = 0;     // angle between R up_sensor and the given up
   bool has_field = false;
@@ -135,7 +127,7 @@ struct AlignPoseResult {
   double field_residual_deg = 0;
 };
 
-struct AlignResult {
+struct AlignResult : PipelineResult {
   Eigen::Matrix3d r_product_sensor = Eigen::Matrix3d::Identity();  // v_product = R v_sensor
   Eigen::Vector4d q_product_sensor = Eigen::Vector4d(1, 0, 0, 0);  // [w, x, y, z] of R
   double rotation_angle_deg = 0;
@@ -152,18 +144,20 @@ struct AlignResult {
   std::vector<AlignPoseResult> poses;
   WahbaCeresResult solve;
   AlignOptions options;
-  std::vector<std::string> notes;
-  std::vector<std::string> gate_failures;  // empty: passed
-  bool passed() const { return gate_failures.empty(); }
+  // checks (PipelineResult): max_up_residual_deg, max_field_residual_deg (with field poses),
+  // covariance_computed, max_sigma_deg; notes: what the user should know.
 };
 
+// Checks the options (kInvalidInput naming the value).
+Status ValidateAlignOptions(const AlignOptions& options);
+
 // Runs the alignment on a capture whose ax ay az (and mx my mz for field poses) are calibrated;
-// `poses_name` names the poses file in messages.
+// `poses_name` names the poses file in messages. Ok whenever the fit ran (see result->checks).
 Status AlignMounting(const Capture& capture, const std::vector<AlignPose>& poses,
                      const std::string& poses_name, const AlignOptions& options,
                      AlignResult* result);
 
-// kQualityFailed listing the gate failures, Ok when passed.
+// kQualityFailed listing the failed checks, Ok when passed (GateStatus of the contract).
 Status AlignQualityStatus(const AlignResult& result);
 
 // ALIGN.json (docs/alignment.md): format, rotation_matrix (3x3 row-major), quaternion [w,x,y,z],
@@ -171,7 +165,8 @@ Status AlignQualityStatus(const AlignResult& result);
 // (capture, poses, trim paths as given).
 nlohmann::json AlignResultToJson(const AlignResult& result, const nlohmann::json& inputs);
 
-// The HTML report: summary, rotation, per-pose residual bars against the gate, pose table.
+// The HTML report: the verdict and the checks first, then the rotation, per-pose residual bars
+// against the gate and the pose table.
 Report BuildAlignReport(const std::string& capture_name, const std::string& poses_name,
                         const AlignResult& result);
 

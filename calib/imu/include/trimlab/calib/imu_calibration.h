@@ -14,13 +14,15 @@
 //      the calibrated accelerometer measures after it. Started from a scale found from the
 //      rotation angles the successive gravity directions imply.
 //   4. A joint refinement of both sensors, ceres::Covariance for 1-sigma values, observability
-//      checks (poses, spread, rotation about each axis), plausible-range gate.
+//      checks (poses, spread, rotation about each axis), plausible-range gate (result.checks).
 // Fixture modes replace step 2 by three equations per pose against known gravity directions
 // (six-position, or a pose file), which also yields the rotation from body to fixture frame.
 // When the capture's `temp` spans more than a few degrees, offsets are fitted as a polynomial in
 // temperature (order 1 or 2, chosen by a likelihood-ratio test).
 //
-// The library never prints: everything it found (and every warning) is in the Result.
+// The pipeline contract (trimlab/calib/pipeline.h): CalibrateImu returns Ok whenever the fit ran,
+// the gate's outcome is result.checks; ImuTrimSections gives the trim sections and BuildImuReport
+// the report. The library never prints: everything it found (and every warning) is in the Result.
 #pragma once
 
 #include <cstddef>
@@ -31,7 +33,9 @@
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
+#include "trimlab/calib/pipeline.h"
 #include "trimlab/calib/report.h"
+#include "trimlab/calib/robust_loss.h"
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/status.h"
@@ -45,7 +49,9 @@ enum class ImuFixture {
   kPoseFile,     // expected gravity direction per static interval, in time order (pose file)
 };
 
-enum class ImuRobustLoss { kNone, kHuber, kCauchy };
+// The robust loss starts at this many standard deviations of each residual unless
+// RobustLoss::scale says otherwise.
+constexpr double kImuDefaultLossScale = 3.0;
 
 enum class RawUnits {
   kAuto,    // decide from the data (column units, then the size of the readings)
@@ -77,9 +83,14 @@ struct ImuCalibrationOptions {
   // kPoseFile: the direction the accelerometer reads at rest (up), fixture frame, one per static
   // interval in time order (the initial rest is the first).
   std::vector<Eigen::Vector3d> fixture_directions;
+  // kPoseFile, optional: the interval [start, end] (s, capture time) of each pose, one per
+  // direction; each detected static interval must then overlap its pose's. `fixture_lines`
+  // (optional, one per direction) names the poses' lines of `fixture_name` in messages.
+  std::vector<std::pair<double, double>> fixture_intervals;
+  std::vector<int> fixture_lines;
+  std::string fixture_name = "the pose file";
   bool fit_gyro = true;
-  ImuRobustLoss loss = ImuRobustLoss::kNone;
-  double loss_scale = 3.0;  // in standard deviations of each residual
+  RobustLoss loss = RobustLoss::None();  // scale 0: kImuDefaultLossScale (standard deviations)
   bool joint_refinement = true;  // final fit of both sensors together
   RawUnits accel_units = RawUnits::kAuto;
   RawUnits gyro_units = RawUnits::kAuto;
@@ -146,7 +157,7 @@ struct SegmentResidual {
   double after_deg = 0;
 };
 
-struct ImuCalibrationResult {
+struct ImuCalibrationResult : PipelineResult {
   // The trims (calibrated = matrix * (raw - offset(temp))); gyro.present is false when the
   // gyroscope was not fitted.
   SensorTrim<double> accel;
@@ -195,20 +206,19 @@ struct ImuCalibrationResult {
   double temp_ref_c = 0;
   int accel_temp_order = 0, gyro_temp_order = 0;
 
-  // Gate.
-  bool gate_passed = false;
-  std::vector<std::string> gate_failures;
+  // Gate: checks (PipelineResult), one pair per scale and misalignment parameter of each sensor:
+  // "<sensor>_<parameter>_..." (the value, and its 1-sigma against max_sigma_fraction of the
+  // plausible range). notes (PipelineResult) and warnings: what the user should know.
   std::vector<std::string> warnings;
-  std::vector<std::string> notes;
   double elapsed_ms = 0;  // wall time of CalibrateImu
   std::vector<std::pair<std::string, double>> stage_ms;  // wall time per stage
 };
 
 // Runs the whole calibration. kInvalidInput when the capture cannot be calibrated (missing
 // columns, no rest period, too few or badly spread poses, no rotation about an axis, clipped
-// samples; the message says what was found, what is needed and what to record);
-// kQualityFailed when the fit ran but failed the gate (the result is then complete, so a caller
-// may still write it with --force).
+// samples; the message says what was found, what is needed and what to record); Ok whenever the
+// fit ran, whether it passed its checks or not (result->checks; the result is complete, so a
+// caller may still write it with --force).
 Status CalibrateImu(const Capture& capture, const ImuCalibrationOptions& options,
                     ImuCalibrationResult* result);
 
@@ -218,26 +228,18 @@ nlohmann::json AccelerometerSection(const ImuCalibrationResult& result,
                                     const ImuCalibrationOptions& options);
 nlohmann::json GyroscopeSection(const ImuCalibrationResult& result,
                                 const ImuCalibrationOptions& options);
+// The trim sections of the result, keyed by name: "accelerometer", and "gyroscope" when it was
+// fitted (for WriteTrimSections, which merges them into a trim file in one atomic write).
+nlohmann::json ImuTrimSections(const ImuCalibrationResult& result,
+                               const ImuCalibrationOptions& options);
+// The method the result was found with, for the trim's provenance: "multi-position",
+// "six-position" or "pose-file".
+const char* ImuMethodName(ImuFixture fixture);
 
-// Writes the "accelerometer" section (and "gyroscope" when it was fitted) into the trim file at
-// `path` in one atomic write (WriteTrimSections): a missing file is created, an existing valid
-// trim keeps its other sections (magnetometer, ...), an existing file that is not a valid trim or
-// belongs to another device is left untouched and reported. `info` gives the device identity and
-// the provenance (capture, options); its pipeline and model default to "imu" and the method.
-Status WriteImuTrim(const std::string& path, const ImuCalibrationResult& result,
-                    const ImuCalibrationOptions& options, const TrimSectionInfo& info,
-                    std::vector<std::string>* notes = nullptr);
-
-// Reads a pose file: CSV with columns ux, uy, uz (the direction the accelerometer reads at rest
-// in the fixture frame, any length), one row per pose in recording order.
-Status ReadPoseFile(const std::string& path, std::vector<Eigen::Vector3d>* directions);
-
-// The HTML report: static detection over the accelerometer norm, per-pose norm residuals before
-// and after, gyroscope rotation residuals, the sweep, and the parameter table with sigmas.
+// The HTML report: the verdict and the checks first, then static detection over the
+// accelerometer norm, per-pose norm residuals before and after, gyroscope rotation residuals, the
+// sweep, and the parameter table with sigmas.
 Report BuildImuReport(const Capture& capture, const ImuCalibrationResult& result,
                       const ImuCalibrationOptions& options);
-// BuildImuReport written atomically to `path`.
-Status WriteImuReport(const Capture& capture, const ImuCalibrationResult& result,
-                      const ImuCalibrationOptions& options, const std::string& path);
 
 }  // namespace trimlab::calib
