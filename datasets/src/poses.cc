@@ -8,6 +8,8 @@
 #include <string_view>
 #include <utility>
 
+#include <Eigen/Geometry>
+
 #include "trimlab/datasets/atomic_file.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/csv.h"
@@ -85,8 +87,8 @@ Status CheckColumns(const Capture& table, const std::string& where,
 
 Status ParseRow(const Capture& table, std::size_t i, bool interval, bool field,
                 const std::string& where, Pose* p) {
+  p->has_interval = interval;
   if (interval) {
-    p->has_interval = true;
     p->start_s = table.Column("start")[i];
     p->end_s = table.Column("end")[i];
     if (!(p->end_s > p->start_s)) {

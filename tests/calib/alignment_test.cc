@@ -239,7 +239,7 @@ TEST(AlignMounting, RecoversTheMountingFromSimulatedPosesWithinThePredictedSigma
       p.end_s = iv.second - 0.1;
       const size_t k = static_cast<size_t>(std::lround(0.5 * (iv.first + iv.second) * 100.0));
       const Eigen::Matrix3d r_es = truth.q_earth_sensor[k].toRotationMatrix();
-      p.up_product = r_ps * r_es.transpose() * Eigen::Vector3d::UnitZ();
+      p.up = r_ps * r_es.transpose() * Eigen::Vector3d::UnitZ();
       poses.push_back(p);
     }
     AlignResult r;

@@ -593,7 +593,7 @@ TEST(ImuCalibration, GateRejectsImplausibleScale) {
   const Check* scale = r.checks.Find("accelerometer_scale_x_error_percent");
   ASSERT_NE(scale, nullptr);
   EXPECT_FALSE(scale->passed);
-  EXPECT_NEAR(scale->value, 20.0, 0.5);
+  EXPECT_NEAR(scale->value, 100.0 * std::fabs(config.accel.trim.matrix(0, 0) - 1.0), 0.1);
   EXPECT_DOUBLE_EQ(scale->limit, 10.0);
   EXPECT_LT(scale->margin(), 0.0);
   // The trim sections are there for --force to write.

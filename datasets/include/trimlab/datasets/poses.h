@@ -23,7 +23,7 @@ namespace trimlab::datasets {
 
 struct Pose {
   int line = 0;               // line in the file (1-based), for messages
-  bool has_interval = false;  // false only for the old form without start,end
+  bool has_interval = true;  // false only for the old form without start,end
   double start_s = 0, end_s = 0;
   Eigen::Vector3d up = Eigen::Vector3d::UnitZ();  // unit
   bool has_field = false;
