@@ -43,7 +43,7 @@ std::string Join(const std::vector<std::string>& parts, const std::string& sep) 
 
 Status ValidateOptions(const ImuCalibrationOptions& o) {
   auto bad = [](const std::string& m) { return Status::InvalidInput(m); };
-  if (!(o.rest_seconds > 0.0)) return bad("--rest-seconds must be positive");
+  if (!(o.rest_seconds > 0.0)) return bad("--rest-s must be positive");
   if (!(o.window_seconds > 0.0) || !std::isfinite(o.window_seconds)) {
     return bad("the detection window must be positive");
   }

@@ -65,9 +65,9 @@ Status CheckRestStill(const char* sensor, const Signals& s, const WindowStatisti
     if (var[i] > var[worst]) worst = i;
   }
   const std::string what = std::string("the first ") + Fmt("%.4g", rest_seconds) +
-                           " s (--rest-seconds) must be a rest period, but the " + sensor;
+                           " s (--rest-s) must be a rest period, but the " + sensor;
   const std::string advice =
-      ": start the capture with the sensor lying still for that long, or set --rest-seconds to "
+      ": start the capture with the sensor lying still for that long, or set --rest-s to "
       "the length of the rest the capture starts with";
   if (var[worst] > kMaxInsideRatio * median) {
     return Status::InvalidInput(what + " moves at t = " + Fmt("%.2f", s.t0 + s.t[worst]) +
@@ -130,7 +130,7 @@ Status ComputeWindowStats(const Signals& s, double rate_hz, const ImuCalibration
     return Status::InvalidInput("the capture is " + Fmt("%.4g", duration) +
                                 " s long, not longer than the rest period it must start with (" +
                                 Fmt("%.4g", o.rest_seconds) +
-                                " s, --rest-seconds): record the rest, then the poses");
+                                " s, --rest-s): record the rest, then the poses");
   }
   std::size_t rest_end = 0;
   // Time from the first sample, with a tolerance far below a sample period, so that the rest

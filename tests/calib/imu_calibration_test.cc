@@ -283,7 +283,7 @@ TEST(ImuCalibration, NoRestPeriodIsRefused) {
   const Status s = CalibrateImu(capture, ImuCalibrationOptions(), &r);
   ASSERT_EQ(s.code(), StatusCode::kInvalidInput);
   EXPECT_NE(s.message().find("must be a rest period"), std::string::npos) << s.message();
-  EXPECT_NE(s.message().find("--rest-seconds"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("--rest-s"), std::string::npos) << s.message();
 }
 
 TEST(ImuCalibration, ClippedGyroscopeIsRefused) {
