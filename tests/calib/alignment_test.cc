@@ -430,6 +430,13 @@ TEST(AlignMounting, JsonHoldsTheRotationQuaternionSigmasAndResiduals) {
   EXPECT_EQ(j["inputs"]["capture"], "CAP.csv");
   const std::string html = BuildAlignReport("CAP.csv", "POSES.csv", r).ToHtml();
   EXPECT_NE(html.find("Residual per pose"), std::string::npos);
+  // The report opens with the verdict and the checks (value, limit, margin).
+  const auto checks = html.find("Quality checks");
+  ASSERT_NE(checks, std::string::npos);
+  EXPECT_LT(checks, html.find("Residual per pose"));
+  EXPECT_NE(html.find("max_up_residual_deg"), std::string::npos);
+  ASSERT_EQ(j["quality"]["checks"].size(), r.checks.items().size());
+  EXPECT_EQ(j["quality"]["passed"].get<bool>(), r.passed());
 }
 
 }  // namespace

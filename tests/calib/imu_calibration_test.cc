@@ -596,6 +596,13 @@ TEST(ImuCalibration, GateRejectsImplausibleScale) {
   EXPECT_NEAR(scale->value, 100.0 * std::fabs(config.accel.trim.matrix(0, 0) - 1.0), 0.1);
   EXPECT_DOUBLE_EQ(scale->limit, 10.0);
   EXPECT_LT(scale->margin(), 0.0);
+  // The report opens with the verdict and the checks, the failed one among them.
+  const std::string html = BuildImuReport(capture, r, ImuCalibrationOptions()).ToHtml();
+  const auto checks = html.find("Quality checks");
+  ASSERT_NE(checks, std::string::npos);
+  EXPECT_LT(checks, html.find("Static intervals"));
+  EXPECT_NE(html.find("accelerometer_scale_x_error_percent"), std::string::npos);
+  EXPECT_NE(html.find("FAILED the quality checks"), std::string::npos);
   // The trim sections are there for --force to write.
   const nlohmann::json sections = ImuTrimSections(r, ImuCalibrationOptions());
   EXPECT_TRUE(sections.contains("accelerometer"));
