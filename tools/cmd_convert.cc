@@ -85,14 +85,16 @@ int RunFrom() {
     s = Status::InvalidInput("--trim, --sensors and --lossy belong to --to");
   }
   calib::ConvertFromOptions options;
+  std::vector<std::string> notes;
   if (s.ok()) s = IdentityFromFlags(&options.identity);
   if (s.ok()) s = CheckWritable(FLAGS_output);
+  // The output replaces a whole file: another device's trim only with --force.
+  if (s.ok()) s = calib::CheckTrimReplaceIdentity(FLAGS_output, options.identity, FLAGS_force, &notes);
   std::string text;
   if (s.ok()) s = ReadFileToString(FLAGS_input, &text);
   if (!s.ok()) return Report("convert", s);
   options.input_name = FLAGS_input;
   nlohmann::json trim;
-  std::vector<std::string> notes;
   s = calib::ConvertTrimFrom(c, text, options, &trim, &notes);
   if (s.ok()) s = calib::WriteTrimFile(FLAGS_output, trim);
   if (!s.ok()) return Report("convert", s);
@@ -119,6 +121,7 @@ TRIMLAB_REGISTER_COMMAND(
     convert, "convert", "a trim in NXP, ArduPilot, PX4, x-io Fusion or MATLAB conventions, and back",
     "Usage: trimlab convert --trim TRIM.json --to nxp|ardupilot|px4|fusion|matlab [--output F]\n"
     "       trimlab convert --from NAME --input F --output TRIM.json [--device-id ID] [--serial S]\n"
+    "                       [--force]\n"
     "--to writes the same calibration in the tool's own format (printed, or written to --output):\n"
     "  nxp        fV, finvW, fB assignments (magnetometer)\n"
     "  ardupilot  COMPASS_OFS/DIA/ODI, INS_ACCOFFS/ACCSCAL, INS_GYROFFS (.param NAME,VALUE)\n"
@@ -127,8 +130,11 @@ TRIMLAB_REGISTER_COMMAND(
     "  matlab     magcal's A, b and expmfs, row-vector convention C = (D - b) * A\n"
     "What a convention cannot hold is refused with the reason (or dropped with --lossy, and\n"
     "the loss reported). --from reads those formats back (ArduPilot also as NAME VALUE, PX4\n"
-    "also as param set lines) into a validated trim file. docs/conventions.md has the sources.",
-    "cmd_convert.cc", (std::vector<std::string>{"trim", "input", "output", "device_id", "serial"}),
+    "also as param set lines) into a validated trim file, which replaces --output: a trim file\n"
+    "of another device (or, without --device-id, of any named device) is refused unless --force.\n"
+    "docs/conventions.md has the sources.",
+    "cmd_convert.cc",
+    (std::vector<std::string>{"trim", "input", "output", "device_id", "serial", "force"}),
     &RunConvert);
 
 }  // namespace trimlab::tools

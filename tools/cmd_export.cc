@@ -11,7 +11,9 @@
 #include "trimlab/datasets/atomic_file.h"
 
 DEFINE_string(format, "", "c-header | blob | json (canonical: sorted keys, exact numbers)");
-DEFINE_string(symbol, "trimlab_trim", "name of the static const struct the C header defines");
+DEFINE_string(symbol, trimlab::calib::kDefaultCHeaderSymbol,
+              "name of the static const struct the C header defines (a C identifier, not a C or "
+              "C++ reserved word)");
 // FILTER.json; the flag is defined once, with `trimlab fuse` (tools/cmd_fuse.cc).
 
 namespace trimlab::tools {
@@ -25,6 +27,7 @@ int RunExport(const std::vector<std::string>& positional) {
   if (s.ok() && FLAGS_format != "c-header" && FLAGS_format != "blob" && FLAGS_format != "json") {
     s = Status::InvalidInput("--format must be c-header, blob or json (not '" + FLAGS_format + "')");
   }
+  if (s.ok() && FLAGS_format == "c-header") s = calib::CheckCHeaderSymbol(FLAGS_symbol);
   if (s.ok()) s = CheckWritable(FLAGS_output);
   if (!s.ok()) return Report("export", s);
 

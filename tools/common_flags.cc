@@ -17,7 +17,8 @@ DEFINE_string(filter_params, "",
 DEFINE_string(serial, "", "the device's serial number (optional; same characters and checks as --device-id)");
 DEFINE_bool(force, false,
             "write the result even when it fails the quality checks (exit code stays 1); mag, "
-            "imu: also re-assign a trim file of another device to --device-id/--serial");
+            "imu: also re-assign a trim file of another device to --device-id/--serial; "
+            "convert --from: replace a trim file of another device");
 DEFINE_bool(quiet, false, "print nothing but errors");
 DEFINE_bool(verbose, false, "print solver progress and details");
 DEFINE_uint64(seed, 1, "random seed");

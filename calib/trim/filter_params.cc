@@ -1,6 +1,7 @@
 #include "trimlab/calib/filter_params.h"
 
 #include <cmath>
+#include <cstdio>
 
 #include "trimlab/datasets/atomic_file.h"
 
@@ -30,37 +31,64 @@ bool UnitFactor(const std::string& canonical, const std::string& given, double* 
 }  // namespace
 
 const std::vector<FilterParamInfo>& FilterParamTable() {
-  static const std::vector<FilterParamInfo> kTable = {
-      {"gyro_noise_density", "rad/s/sqrt(Hz)", &P::gyro_noise_density},
-      {"gyro_rate_noise", "sqrt(s)", &P::gyro_rate_noise},
-      {"gyro_bias_random_walk", "rad/s^2/sqrt(Hz)", &P::gyro_bias_random_walk},
-      {"gyro_bias_sigma_init", "rad/s", &P::gyro_bias_sigma_init},
-      {"gyro_bias_max", "rad/s", &P::gyro_bias_max},
-      {"accel_noise", "m/s^2", &P::accel_noise},
-      {"accel_filter_tau", "s", &P::accel_filter_tau},
-      {"accel_gate", "m/s^2", &P::accel_gate},
-      {"gravity", "m/s^2", &P::gravity},
-      {"mag_noise", "uT", &P::mag_noise},
-      {"declination", "rad", &P::declination},
-      {"rest_gyro_threshold", "rad/s", &P::rest_gyro_threshold},
-      {"rest_accel_threshold", "m/s^2", &P::rest_accel_threshold},
-      {"rest_filter_tau", "s", &P::rest_filter_tau},
-      {"rest_min_time", "s", &P::rest_min_time},
-      {"mag_norm_threshold", "1", &P::mag_norm_threshold},
-      {"mag_dip_threshold", "rad", &P::mag_dip_threshold},
-      {"mag_current_tau", "s", &P::mag_current_tau},
-      {"mag_ref_tau", "s", &P::mag_ref_tau},
-      {"mag_new_time", "s", &P::mag_new_time},
-      {"mag_new_first_time", "s", &P::mag_new_first_time},
-      {"mag_new_min_gyro", "rad/s", &P::mag_new_min_gyro},
-      {"mag_min_undisturbed_time", "s", &P::mag_min_undisturbed_time},
-      {"mag_max_rejection_time", "s", &P::mag_max_rejection_time},
-      {"mag_rejection_factor", "1", &P::mag_rejection_factor},
-  };
+  static const std::vector<FilterParamInfo> kTable = [] {
+    std::vector<FilterParamInfo> t;
+    for (uint16_t i = 0; i < kOrientationFilterParamCount; ++i) {
+      const OrientationFilterParamSpec& spec = kOrientationFilterParamSpecs[i];
+      t.push_back({spec.name, spec.unit, kOrientationFilterParamMembers<double>[i], &spec});
+    }
+    return t;
+  }();
   return kTable;
 }
 
-Status FilterParamsFromJson(const json& j, const std::string& name, P* params) {
+namespace {
+
+std::string Number(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.10g", v);
+  return buf;
+}
+
+// "[1e-09, 1] rad/s/sqrt(Hz)", with the degrees the table was written in for angles.
+std::string RangeText(const OrientationFilterParamSpec& spec) {
+  std::string r = "[" + Number(spec.min) + ", " + Number(spec.max) + "] " + spec.unit;
+  if (spec.degrees) {
+    r += std::string(" ([") + spec.min_text + ", " + spec.max_text + "] deg" +
+         (spec.unit + 3) + ")";
+  }
+  return r;
+}
+
+const FilterParamInfo* FindParam(const std::string& name) {
+  for (const auto& e : FilterParamTable()) {
+    if (name == e.name) return &e;
+  }
+  return nullptr;
+}
+
+// One entry of "params": a bare number in the canonical unit or {"value", "unit"}, the value
+// returned in the canonical unit.
+Status ReadParamValue(const json& v, const FilterParamInfo& info, const std::string& where,
+                      double* value) {
+  double factor = 1.0;
+  if (v.is_number()) {
+    *value = v.get<double>();
+  } else if (v.is_object() && v.contains("value") && v["value"].is_number()) {
+    *value = v["value"].get<double>();
+    if (v.contains("unit")) {
+      if (!v["unit"].is_string() || !UnitFactor(info.unit, v["unit"].get<std::string>(), &factor)) {
+        return Status::InvalidInput(where + ": unit must be \"" + std::string(info.unit) + "\"");
+      }
+    }
+  } else {
+    return Status::InvalidInput(where + ": expected a number or {\"value\", \"unit\"}");
+  }
+  *value *= factor;
+  return Status::Ok();
+}
+
+Status CheckFormatAndVersion(const json& j, const std::string& name) {
   if (!j.is_object()) return Status::InvalidInput(name + ": expected a JSON object");
   if (!j.contains("format") || j["format"] != kFilterFormat) {
     return Status::InvalidInput(name + ": not a filter parameter file (\"format\" must be \"" +
@@ -70,61 +98,63 @@ Status FilterParamsFromJson(const json& j, const std::string& name, P* params) {
     return Status::InvalidInput(name + ": unsupported \"version\" (this build reads version " +
                                 std::to_string(kFilterVersion) + ")");
   }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status CheckFilterParamValue(const FilterParamInfo& info, double value, const std::string& where) {
+  if (!std::isfinite(value)) return Status::InvalidInput(where + ": not finite");
+  if (!(value >= info.spec->min && value <= info.spec->max)) {
+    return Status::InvalidInput(where + ": value " + Number(value) + " is outside its range " +
+                                RangeText(*info.spec));
+  }
+  return Status::Ok();
+}
+
+Status FilterParamsFromJson(const json& j, const std::string& name, P* params) {
+  TRIMLAB_RETURN_IF_ERROR(CheckFormatAndVersion(j, name));
   if (!j.contains("params")) return Status::Ok();
   const json& ps = j["params"];
   if (!ps.is_object()) return Status::InvalidInput(name + ": \"params\" must be an object");
   P out = *params;
   for (auto it = ps.begin(); it != ps.end(); ++it) {
-    const FilterParamInfo* info = nullptr;
-    for (const auto& e : FilterParamTable()) {
-      if (it.key() == e.name) info = &e;
-    }
-    const std::string where = name + ": params." + it.key();
+    const FilterParamInfo* info = FindParam(it.key());
+    const std::string where = name + ": params." + PrintableForMessage(it.key());
     if (info == nullptr) return Status::InvalidInput(where + ": unknown parameter");
-    double value = 0.0, factor = 1.0;
-    if (it.value().is_number()) {
-      value = it.value().get<double>();
-    } else if (it.value().is_object() && it.value().contains("value") &&
-               it.value()["value"].is_number()) {
-      value = it.value()["value"].get<double>();
-      if (it.value().contains("unit")) {
-        if (!it.value()["unit"].is_string() ||
-            !UnitFactor(info->unit, it.value()["unit"].get<std::string>(), &factor)) {
-          return Status::InvalidInput(where + ": unit must be \"" + std::string(info->unit) + "\"");
-        }
-      }
-    } else {
-      return Status::InvalidInput(where + ": expected a number or {\"value\", \"unit\"}");
-    }
-    value *= factor;
-    if (!std::isfinite(value)) return Status::InvalidInput(where + ": not finite");
+    double value = 0.0;
+    TRIMLAB_RETURN_IF_ERROR(ReadParamValue(it.value(), *info, where, &value));
+    TRIMLAB_RETURN_IF_ERROR(CheckFilterParamValue(*info, value, where));
     out.*(info->member) = value;
   }
-  // Values the filter divides by or takes roots of.
-  const struct {
-    const char* name;
-    double value;
-    bool positive;  // > 0, else >= 0
-  } checks[] = {{"gyro_noise_density", out.gyro_noise_density, true},
-                {"gyro_rate_noise", out.gyro_rate_noise, false},
-                {"gyro_bias_random_walk", out.gyro_bias_random_walk, false},
-                {"accel_noise", out.accel_noise, true},
-                {"accel_filter_tau", out.accel_filter_tau, false},
-                {"accel_gate", out.accel_gate, true},
-                {"gravity", out.gravity, true},
-                {"mag_noise", out.mag_noise, true},
-                {"rest_filter_tau", out.rest_filter_tau, false},
-                {"mag_current_tau", out.mag_current_tau, false},
-                {"mag_ref_tau", out.mag_ref_tau, false},
-                {"mag_rejection_factor", out.mag_rejection_factor, true}};
-  for (const auto& c : checks) {
-    if (c.positive ? !(c.value > 0.0) : !(c.value >= 0.0)) {
-      return Status::InvalidInput(name + ": params." + c.name + " must be " +
-                                  (c.positive ? "> 0" : ">= 0"));
-    }
+  // The starting values too (the caller's, normally the defaults).
+  for (const auto& e : FilterParamTable()) {
+    TRIMLAB_RETURN_IF_ERROR(CheckFilterParamValue(e, out.*(e.member), name + ": params." + e.name));
   }
   *params = out;
   return Status::Ok();
+}
+
+std::string FilterParamDocTable() {
+  std::string t = "| name | unit | default | range | meaning |\n|---|---|---|---|---|\n";
+  for (const auto& e : FilterParamTable()) {
+    const OrientationFilterParamSpec& s = *e.spec;
+    const std::string deg = s.degrees ? std::string("°") + (s.unit + 3) : "";
+    t += std::string("| ") + s.name + " | `" + s.unit + "` | " + s.default_text + deg + " | " +
+         s.min_text + deg + " … " + s.max_text + deg + " | " + s.description + " |\n";
+  }
+  return t;
+}
+
+std::string FilterParamBlobIdDocTable() {
+  std::string t = "| id | name | unit | range |\n|---|---|---|---|\n";
+  for (const auto& e : FilterParamTable()) {
+    const OrientationFilterParamSpec& s = *e.spec;
+    const std::string deg = s.degrees ? std::string("°") + (s.unit + 3) : "";
+    t += "| " + std::to_string(s.id) + " | `" + s.name + "` | `" + s.unit + "` | " + s.min_text +
+         deg + " … " + s.max_text + deg + " |\n";
+  }
+  return t;
 }
 
 json FilterParamsToJson(const P& params) {

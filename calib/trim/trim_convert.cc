@@ -1,5 +1,7 @@
 #include "trimlab/calib/trim_convert.h"
 
+#include "json_text.h"
+
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -222,7 +224,7 @@ Status CheckSiRaw(const Input& in, Sensor s, Convention c) {
   const char* si = s == kAccel ? "m/s^2" : "rad/s";
   if (in.raw_units.empty() || in.raw_units == si) return Status::Ok();
   return Status::InvalidInput(std::string(kSensorKey[s]) + ": this trim maps raw readings in '" +
-                              in.raw_units + "', but " + Pretty(c) +
+                              PrintableForMessage(in.raw_units) + "', but " + Pretty(c) +
                               " applies its offsets and scales to readings already in " + si +
                               "; calibrate a capture recorded in " + si);
 }
@@ -235,8 +237,9 @@ Status CheckCalUnits(const Input& in, Sensor s, std::vector<std::string>* notes)
     return Status::Ok();
   }
   if (in.cal_units == si) return Status::Ok();
-  return Status::InvalidInput(std::string(kSensorKey[s]) + ": calibrated units '" + in.cal_units +
-                              "' are not " + si + "; Fusion's sensitivity would be wrong");
+  return Status::InvalidInput(std::string(kSensorKey[s]) + ": calibrated units '" +
+                              PrintableForMessage(in.cal_units) + "' are not " + si +
+                              "; Fusion's sensitivity would be wrong");
 }
 
 // ---- writers ---------------------------------------------------------------------------------
@@ -466,12 +469,13 @@ Status ParseParams(const std::string& text, const std::string& name, ParamMap* o
     }
     double v;
     if (!ParseNumber(value, &v)) {
-      return Status::InvalidInput(name + ":" + std::to_string(n) + ": value '" + value + "' of " +
-                                  key + " is not a finite number");
+      return Status::InvalidInput(name + ":" + std::to_string(n) + ": value '" +
+                                  PrintableForMessage(value) + "' of " + PrintableForMessage(key) +
+                                  " is not a finite number");
     }
     if (out->count(key)) {
-      return Status::InvalidInput(name + ":" + std::to_string(n) + ": " + key +
-                                  " appears twice (first on line " +
+      return Status::InvalidInput(name + ":" + std::to_string(n) + ": " +
+                                  PrintableForMessage(key) + " appears twice (first on line " +
                                   std::to_string((*out)[key].line) + ")");
     }
     (*out)[key] = Param{v, n};
@@ -709,7 +713,7 @@ Status SplitStatements(const std::string& raw, const std::string& name, bool mat
     const auto eq = st.find('=');
     if (eq == std::string::npos) {
       return Status::InvalidInput(name + ":" + std::to_string(line) + ": expected NAME = VALUE, got '" +
-                                  st.substr(0, 40) + "'");
+                                  PrintableForMessage(st, 40) + "'");
     }
     out->push_back({Trim(st.substr(0, eq)), Trim(st.substr(eq + 1)), line});
   }
@@ -727,7 +731,8 @@ Status NumbersOf(const std::string& rhs, const std::string& where, bool c_syntax
     if (t.empty()) return Status::Ok();
     double v;
     if (!(c_syntax ? ParseCNumber(t, &v) : ParseNumber(t, &v))) {
-      return Status::InvalidInput(where + ": '" + t + "' is not a finite number");
+      return Status::InvalidInput(where + ": '" + PrintableForMessage(t) +
+                                  "' is not a finite number");
     }
     out->push_back(v);
     return Status::Ok();
@@ -763,7 +768,8 @@ Status FromNxp(const std::string& text, const std::string& name, Imported* out) 
     const std::string where = name + ":" + std::to_string(s.line);
     double value;
     if (!ParseCNumber(s.rhs, &value)) {
-      return Status::InvalidInput(where + ": '" + s.rhs + "' is not a finite number");
+      return Status::InvalidInput(where + ": '" + PrintableForMessage(s.rhs) +
+                                  "' is not a finite number");
     }
     int i = -1, j = -1;
     if (std::sscanf(lhs.c_str(), "fV[%d]", &i) == 1 && lhs.find("][") == std::string::npos) {
@@ -935,6 +941,138 @@ const char* ConventionName(Convention c) {
   return "?";
 }
 
+namespace {
+
+// Stage 1 of ConvertTrimTo: a sensor section as the converter sees it (trim, units, field
+// strength, gravity from the section or its fit).
+Status ReadInput(const json& sec, const std::string& where, Input* in) {
+  in->present = true;
+  TRIMLAB_RETURN_IF_ERROR(SensorTrimFromJson(sec, where, &in->trim));
+  if (sec.contains("field_strength") && sec["field_strength"].is_number()) {
+    in->field_strength = sec["field_strength"].get<double>();
+  }
+  SensorSectionUnits(sec, &in->raw_units, &in->cal_units);
+  if (sec.contains("gravity") && sec["gravity"].is_number()) {
+    in->gravity = sec["gravity"].get<double>();
+  } else if (sec.contains("fit") && sec["fit"].is_object() && sec["fit"].contains("gravity") &&
+             sec["fit"]["gravity"].is_number()) {
+    in->gravity = sec["fit"]["gravity"].get<double>();
+  }
+  return Status::Ok();
+}
+
+// The magnetometer in `c`: units to uT for the physical conventions, the symmetric part for
+// ArduPilot and PX4, PX4's scale limits.
+Status MagnetometerMatrix(Input* in, Convention c, const ConvertToOptions& options,
+                          std::vector<std::string>* notes, Prepared* p, Vec3* offset, Mat3* m) {
+  const bool physical =
+      c == Convention::kNxp || c == Convention::kArduPilot || c == Convention::kPx4;
+  double raw_to_ut = 1.0, cal_to_ut = 1.0;
+  if (physical) {
+    TRIMLAB_RETURN_IF_ERROR(MagUnitFactors(*in, c, &raw_to_ut, &cal_to_ut, notes));
+    // cal_uT = cal_to_ut * M * (raw_uT / raw_to_ut - offset)
+    *m *= cal_to_ut / raw_to_ut;
+    *offset *= raw_to_ut;
+    in->trim.matrix = *m;
+  }
+  if (std::isfinite(in->field_strength)) p->field_strength_ut = in->field_strength * cal_to_ut;
+  if (c == Convention::kArduPilot || c == Convention::kPx4) {
+    TRIMLAB_RETURN_IF_ERROR(SymmetricPart(in->trim.matrix, kMag, c, options.lossy, notes, m));
+  }
+  if (c == Convention::kPx4) {
+    for (int i = 0; i < 3; ++i) {
+      TRIMLAB_RETURN_IF_ERROR(CheckRange((*m)(i, i), 0.1, 3.0,
+                                         std::string("CAL_MAG0_") + "XYZ"[i] + "SCALE", c,
+                                         "PX4 refuses such a scale"));
+    }
+  }
+  return Status::Ok();
+}
+
+// The accelerometer in `c`: gravity, Fusion's units, the diagonal for ArduPilot and PX4 and
+// their scale limits.
+Status AccelerometerMatrix(const Input& in, Convention c, const ConvertToOptions& options,
+                           std::vector<std::string>* notes, Prepared* p, Mat3* m) {
+  if (std::isfinite(in.gravity)) p->gravity = in.gravity;
+  if (c == Convention::kFusion) TRIMLAB_RETURN_IF_ERROR(CheckCalUnits(in, kAccel, notes));
+  if (c != Convention::kArduPilot && c != Convention::kPx4) return Status::Ok();
+  TRIMLAB_RETURN_IF_ERROR(CheckSiRaw(in, kAccel, c));
+  TRIMLAB_RETURN_IF_ERROR(DiagonalPart(in.trim.matrix, kAccel, c, options.lossy, notes, m));
+  const bool ap = c == Convention::kArduPilot;
+  for (int i = 0; i < 3; ++i) {
+    TRIMLAB_RETURN_IF_ERROR(CheckRange(
+        (*m)(i, i), ap ? 0.8 : 0.1, ap ? 1.2 : 3.0,
+        std::string(ap ? "INS_ACCSCAL_" : "CAL_ACC0_") + "XYZ"[i] + (ap ? "" : "SCALE"), c,
+        "the scale is applied to readings already in m/s^2, so this trim (of raw counts, "
+        "or far off nominal) cannot be expressed"));
+  }
+  return Status::Ok();
+}
+
+// The gyroscope in `c`: Fusion's units; ArduPilot and PX4 hold an offset only.
+Status GyroscopeMatrix(const Input& in, Convention c, const ConvertToOptions& options,
+                       std::vector<std::string>* notes, Mat3* m) {
+  if (c == Convention::kFusion) TRIMLAB_RETURN_IF_ERROR(CheckCalUnits(in, kGyro, notes));
+  if (c == Convention::kArduPilot || c == Convention::kPx4) {
+    TRIMLAB_RETURN_IF_ERROR(CheckSiRaw(in, kGyro, c));
+    TRIMLAB_RETURN_IF_ERROR(IdentityPart(in.trim.matrix, kGyro, c, options.lossy, notes));
+    *m = Mat3::Identity();
+  }
+  return Status::Ok();
+}
+
+// Stage 2: one sensor section converted into `p` (matrix and offset in the convention's terms).
+Status PrepareSensor(const json& sec, const std::string& name, Sensor s, Convention c,
+                     const ConvertToOptions& options, std::vector<std::string>* notes,
+                     Prepared* p) {
+  const char* key = kSensorKey[s];
+  Input in;
+  TRIMLAB_RETURN_IF_ERROR(ReadInput(sec, name + ": " + key, &in));
+  Vec3 offset;
+  TRIMLAB_RETURN_IF_ERROR(EffectiveOffset(in, s, c, options, notes, &offset));
+  Mat3 m = in.trim.matrix;
+  if (s == kMag) {
+    TRIMLAB_RETURN_IF_ERROR(MagnetometerMatrix(&in, c, options, notes, p, &offset, &m));
+  } else if (s == kAccel) {
+    TRIMLAB_RETURN_IF_ERROR(AccelerometerMatrix(in, c, options, notes, p, &m));
+  } else {
+    TRIMLAB_RETURN_IF_ERROR(GyroscopeMatrix(in, c, options, notes, &m));
+  }
+  if (c == Convention::kFusion && s != kMag) {
+    for (int i = 0; i < 3; ++i) {
+      if (!(std::fabs(m(i, i)) > 1e-12 * OpNorm(m))) {
+        return Status::InvalidInput(std::string(key) +
+                                    ": a zero diagonal element leaves Fusion's sensitivity "
+                                    "undefined");
+      }
+    }
+  }
+  p->present[s] = true;
+  p->matrix[s] = m;
+  p->offset[s] = offset;
+  return Status::Ok();
+}
+
+// Stage 3: the convention's own file text.
+std::string WriteConvention(const Prepared& p, const json& trim, const std::string& name,
+                            Convention c, std::vector<std::string>* notes) {
+  const bool hash = c == Convention::kArduPilot || c == Convention::kPx4;
+  const std::string head = HeaderLine(trim, name, hash ? "#" : c == Convention::kMatlab ? "%" : "//");
+  switch (c) {
+    case Convention::kNxp: return WriteNxp(p, head);
+    case Convention::kArduPilot: return WriteArduPilot(p, head);
+    case Convention::kPx4:
+      notes->push_back("PX4 applies CAL_*0_* only to the sensor whose device id is in "
+                       "CAL_*0_ID; set it to your sensor's id");
+      return WritePx4(p, head);
+    case Convention::kFusion: return WriteFusion(p, head);
+    case Convention::kMatlab: return WriteMatlab(p, head);
+  }
+  return "";
+}
+
+}  // namespace
+
 Status ConvertTrimTo(const json& trim, const std::string& name, Convention c,
                      const ConvertToOptions& options, std::string* text,
                      std::vector<std::string>* notes) {
@@ -963,81 +1101,7 @@ Status ConvertTrimTo(const json& trim, const std::string& name, Convention c,
                        " calibration; not converted");
       continue;
     }
-    const json& sec = trim[key];
-    Input in;
-    in.present = true;
-    TRIMLAB_RETURN_IF_ERROR(SensorTrimFromJson(sec, name + ": " + key, &in.trim));
-    if (sec.contains("field_strength") && sec["field_strength"].is_number()) {
-      in.field_strength = sec["field_strength"].get<double>();
-    }
-    SensorSectionUnits(sec, &in.raw_units, &in.cal_units);
-    if (sec.contains("gravity") && sec["gravity"].is_number()) {
-      in.gravity = sec["gravity"].get<double>();
-    } else if (sec.contains("fit") && sec["fit"].is_object() && sec["fit"].contains("gravity") &&
-               sec["fit"]["gravity"].is_number()) {
-      in.gravity = sec["fit"]["gravity"].get<double>();
-    }
-
-    Vec3 offset;
-    TRIMLAB_RETURN_IF_ERROR(EffectiveOffset(in, s, c, options, notes, &offset));
-    Mat3 m = in.trim.matrix;
-    const bool physical =
-        c == Convention::kNxp || c == Convention::kArduPilot || c == Convention::kPx4;
-    if (s == kMag) {
-      double raw_to_ut = 1.0, cal_to_ut = 1.0;
-      if (physical) {
-        TRIMLAB_RETURN_IF_ERROR(MagUnitFactors(in, c, &raw_to_ut, &cal_to_ut, notes));
-        // cal_uT = cal_to_ut * M * (raw_uT / raw_to_ut - offset)
-        m *= cal_to_ut / raw_to_ut;
-        offset *= raw_to_ut;
-        in.trim.matrix = m;
-      }
-      if (std::isfinite(in.field_strength)) p.field_strength_ut = in.field_strength * cal_to_ut;
-      if (c == Convention::kArduPilot || c == Convention::kPx4) {
-        TRIMLAB_RETURN_IF_ERROR(SymmetricPart(in.trim.matrix, s, c, options.lossy, notes, &m));
-      }
-      if (c == Convention::kPx4) {
-        for (int i = 0; i < 3; ++i) {
-          TRIMLAB_RETURN_IF_ERROR(CheckRange(m(i, i), 0.1, 3.0,
-                                             std::string("CAL_MAG0_") + "XYZ"[i] + "SCALE", c,
-                                             "PX4 refuses such a scale"));
-        }
-      }
-    } else if (s == kAccel) {
-      if (std::isfinite(in.gravity)) p.gravity = in.gravity;
-      if (c == Convention::kFusion) TRIMLAB_RETURN_IF_ERROR(CheckCalUnits(in, s, notes));
-      if (c == Convention::kArduPilot || c == Convention::kPx4) {
-        TRIMLAB_RETURN_IF_ERROR(CheckSiRaw(in, s, c));
-        TRIMLAB_RETURN_IF_ERROR(DiagonalPart(in.trim.matrix, s, c, options.lossy, notes, &m));
-        const bool ap = c == Convention::kArduPilot;
-        for (int i = 0; i < 3; ++i) {
-          TRIMLAB_RETURN_IF_ERROR(CheckRange(
-              m(i, i), ap ? 0.8 : 0.1, ap ? 1.2 : 3.0,
-              std::string(ap ? "INS_ACCSCAL_" : "CAL_ACC0_") + "XYZ"[i] + (ap ? "" : "SCALE"), c,
-              "the scale is applied to readings already in m/s^2, so this trim (of raw counts, "
-              "or far off nominal) cannot be expressed"));
-        }
-      }
-    } else {
-      if (c == Convention::kFusion) TRIMLAB_RETURN_IF_ERROR(CheckCalUnits(in, s, notes));
-      if (c == Convention::kArduPilot || c == Convention::kPx4) {
-        TRIMLAB_RETURN_IF_ERROR(CheckSiRaw(in, s, c));
-        TRIMLAB_RETURN_IF_ERROR(IdentityPart(in.trim.matrix, s, c, options.lossy, notes));
-        m = Mat3::Identity();
-      }
-    }
-    if (c == Convention::kFusion && s != kMag) {
-      for (int i = 0; i < 3; ++i) {
-        if (!(std::fabs(m(i, i)) > 1e-12 * OpNorm(m))) {
-          return Status::InvalidInput(std::string(key) +
-                                      ": a zero diagonal element leaves Fusion's sensitivity "
-                                      "undefined");
-        }
-      }
-    }
-    p.present[s] = true;
-    p.matrix[s] = m;
-    p.offset[s] = offset;
+    TRIMLAB_RETURN_IF_ERROR(PrepareSensor(trim[key], name, s, c, options, notes, &p));
     ++converted;
   }
   if (converted == 0) {
@@ -1046,19 +1110,7 @@ Status ConvertTrimTo(const json& trim, const std::string& name, Convention c,
                                               : " takes the magnetometer only") +
                          " sections, and the trim has none of them selected");
   }
-  const bool hash = c == Convention::kArduPilot || c == Convention::kPx4;
-  const std::string head = HeaderLine(trim, name, hash ? "#" : c == Convention::kMatlab ? "%" : "//");
-  switch (c) {
-    case Convention::kNxp: *text = WriteNxp(p, head); break;
-    case Convention::kArduPilot: *text = WriteArduPilot(p, head); break;
-    case Convention::kPx4:
-      *text = WritePx4(p, head);
-      notes->push_back("PX4 applies CAL_*0_* only to the sensor whose device id is in "
-                       "CAL_*0_ID; set it to your sensor's id");
-      break;
-    case Convention::kFusion: *text = WriteFusion(p, head); break;
-    case Convention::kMatlab: *text = WriteMatlab(p, head); break;
-  }
+  *text = WriteConvention(p, trim, name, c, notes);
   return Status::Ok();
 }
 

@@ -9,6 +9,8 @@
 
 #include "trimlab/calib/trim_file.h"
 
+#include "json_text.h"
+
 namespace trimlab::calib {
 namespace {
 
@@ -91,7 +93,7 @@ Status Prepare(const json& trim, const std::string& name, ExportData* out,
       const double v = d.filter.*(kTrimBlobFilterParamMembers<double>[i]);
       float& f = d.filter_floats.*(kTrimBlobFilterParamMembers<float>[i]);
       TRIMLAB_RETURN_IF_ERROR(ToFloat(v, where, &f));
-      if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], f)) {
+      if (!TrimBlobFilterParamValueOk(i, f)) {
         char buf[64];
         std::snprintf(buf, sizeof(buf), "%.10g", v);
         return Bad(where, std::string("value ") + buf + " becomes " + FormatFloatExact(f) +
@@ -108,7 +110,7 @@ Status Prepare(const json& trim, const std::string& name, ExportData* out,
     for (auto it = trim.begin(); it != trim.end(); ++it) {
       if (!IsTrimMetadataKey(it.key()) && !IsSensorSectionKey(it.key()) &&
           it.key() != kFilterSectionKey) {
-        notes->push_back("section '" + it.key() + "' has no " + target +
+        notes->push_back("section '" + PrintableForMessage(it.key()) + "' has no " + target +
                          " encoding yet and is not carried");
       }
     }
@@ -129,6 +131,46 @@ bool IsCIdentifier(const std::string& s) {
     if (!alpha && !(i > 0 && c >= '0' && c <= '9')) return false;
   }
   return true;
+}
+
+// Words a header symbol cannot be: C (C99 to C23) and C++17 keywords and alternative tokens,
+// the macros and names of the standard headers a firmware file is likely to include with the
+// header, and what the header itself declares.
+constexpr const char* kReservedSymbols[] = {
+    // C keywords (C99, C11, C23)
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
+    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "alignas", "alignof", "bool", "constexpr",
+    "false", "nullptr", "static_assert", "thread_local", "true", "typeof", "typeof_unqual",
+    // C++17 keywords and alternative tokens not above
+    "asm", "catch", "char16_t", "char32_t", "class", "const_cast", "decltype", "delete",
+    "dynamic_cast", "explicit", "export", "friend", "mutable", "namespace", "new", "noexcept",
+    "operator", "private", "protected", "public", "reinterpret_cast", "static_cast", "template",
+    "this", "throw", "try", "typeid", "typename", "using", "virtual", "wchar_t", "and", "and_eq",
+    "bitand", "bitor", "compl", "not", "not_eq", "or", "or_eq", "xor", "xor_eq",
+    // C++20 keywords (a header outlives the standard it was compiled with)
+    "char8_t", "concept", "consteval", "constinit", "co_await", "co_return", "co_yield",
+    "requires",
+    // standard macros and well-known names
+    "main", "NULL", "EOF", "errno", "assert", "offsetof", "stdin", "stdout", "stderr", "complex",
+    "imaginary", "noreturn", "I", "va_arg", "va_copy", "va_end", "va_start", "setjmp",
+    // declared by the header itself
+    "trimlab_trim", "trimlab_sensor_trim", "trimlab_filter_params"};
+
+// Empty when `s` can name the header's static const struct, else why not.
+std::string CSymbolProblem(const std::string& s) {
+  if (!IsCIdentifier(s)) {
+    return "is not a C identifier (1-63 letters, digits, _; not a digit first)";
+  }
+  if (s[0] == '_' || s.find("__") != std::string::npos) {
+    return "is reserved to the compiler and the standard library (a leading _ or a double _)";
+  }
+  for (const char* r : kReservedSymbols) {
+    if (s == r) return "is a C or C++ reserved word, a standard name or a type of the header";
+  }
+  if (s.rfind("TRIMLAB_", 0) == 0) return "is in the header's macro namespace (TRIMLAB_...)";
+  return "";
 }
 
 std::string Upper(std::string s) {
@@ -341,11 +383,15 @@ Status TrimToBlob(const json& trim, const std::string& name, std::string* blob,
   return Status::Ok();
 }
 
+Status CheckCHeaderSymbol(const std::string& symbol) {
+  const std::string problem = CSymbolProblem(symbol);
+  if (problem.empty()) return Status::Ok();
+  return Status::InvalidInput("symbol '" + PrintableForMessage(symbol) + "' " + problem);
+}
+
 Status TrimToCHeader(const json& trim, const std::string& name, const std::string& symbol,
                      std::string* header, std::vector<std::string>* notes) {
-  if (!IsCIdentifier(symbol)) {
-    return Status::InvalidInput("'" + symbol + "' is not a C identifier (letters, digits, _)");
-  }
+  TRIMLAB_RETURN_IF_ERROR(CheckCHeaderSymbol(symbol));
   ExportData d;
   TRIMLAB_RETURN_IF_ERROR(Prepare(trim, name, &d, notes, "C header"));
   const std::string guard = "TRIMLAB_TRIM_" + Upper(symbol) + "_H_";

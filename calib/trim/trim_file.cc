@@ -98,7 +98,8 @@ Status CheckAllFinite(const json& j, const std::string& name, const std::string&
   } else if (j.is_object()) {
     for (auto it = j.begin(); it != j.end(); ++it) {
       TRIMLAB_RETURN_IF_ERROR(
-          CheckAllFinite(it.value(), name, path.empty() ? it.key() : path + "." + it.key()));
+          CheckAllFinite(it.value(), name,
+                         (path.empty() ? "" : path + ".") + PrintableForMessage(it.key())));
     }
   } else if (j.is_array()) {
     for (size_t i = 0; i < j.size(); ++i) {
@@ -169,8 +170,10 @@ Status CheckUnits(const json& section, const std::string& where) {
         first = l.old_name;
       } else if (section[first] != section[l.old_name]) {
         return Bad(where, std::string("'") + l.old_name + "' (an earlier name of '" + field +
-                              "') is \"" + section[l.old_name].get<std::string>() + "\" but '" +
-                              first + "' is \"" + section[first].get<std::string>() + "\"");
+                              "') is \"" +
+                              PrintableForMessage(section[l.old_name].get<std::string>()) +
+                              "\" but '" + first + "' is \"" +
+                              PrintableForMessage(section[first].get<std::string>()) + "\"");
       }
     }
   }
@@ -332,8 +335,13 @@ Status SensorTrimFromJson(const json& section, const std::string& where, SensorT
     if (!tj.is_object() || !tj.contains("order") || !tj["order"].is_number_integer()) {
       return Bad(tw, "needs an integer 'order'");
     }
-    const int order = tj["order"].get<int>();
-    if (order < 0 || order > 2) return Bad(tw + ".order", "must be 0, 1 or 2");
+    // Compared as the integer the JSON holds: a narrowing read would take 2^32 for 0.
+    const json& oj = tj["order"];
+    const bool in_range = oj.is_number_unsigned()
+                              ? oj.get<uint64_t>() <= 2
+                              : oj.get<int64_t>() >= 0 && oj.get<int64_t>() <= 2;
+    if (!in_range) return Bad(tw + ".order", "must be 0, 1 or 2 (is " + oj.dump() + ")");
+    const int order = static_cast<int>(oj.get<int64_t>());
     if (!tj.contains("ref_c") || !tj["ref_c"].is_number()) return Bad(tw, "needs a number 'ref_c'");
     double coeffs[6] = {0, 0, 0, 0, 0, 0};
     if (order > 0) {
@@ -384,7 +392,7 @@ Status ValidateTrim(const json& trim, const std::string& name) {
   TRIMLAB_RETURN_IF_ERROR(CheckNonEmptyString(trim, "tool_version", name));
   for (auto it = trim.begin(); it != trim.end(); ++it) {
     if (IsTrimMetadataKey(it.key())) continue;
-    const std::string where = name + ": " + it.key();
+    const std::string where = name + ": " + PrintableForMessage(it.key());
     if (!it.value().is_object()) return Bad(where, "a section must be an object");
     if (it.key() == kFilterSectionKey) {
       TRIMLAB_RETURN_IF_ERROR(CheckFilterSection(it.value(), where));
@@ -515,7 +523,7 @@ std::string SectionList(const json& sections) {
   size_t i = 0;
   for (auto it = sections.begin(); it != sections.end(); ++it, ++i) {
     if (i > 0) what += i + 1 == sections.size() ? " and " : ", ";
-    what += it.key();
+    what += PrintableForMessage(it.key());
   }
   return "the " + what + (sections.size() == 1 ? " section" : " sections");
 }
@@ -537,6 +545,37 @@ Status CheckTrimWriteIdentity(const std::string& path, const std::string& what,
   return MergeIdentity(info.identity, info.replace_identity, path, what, existing, &trim, notes);
 }
 
+Status CheckTrimReplaceIdentity(const std::string& path, const TrimIdentity& identity,
+                                bool replace, std::vector<std::string>* notes) {
+  TRIMLAB_RETURN_IF_ERROR(CheckTrimIdentity(identity));
+  json trim;
+  bool existing = false;
+  if (!ReadTrimForMerge(path, TrimTimestampNow(), &trim, &existing).ok() || !existing) {
+    return Status::Ok();
+  }
+  const std::string have_id = trim["device_id"].get<std::string>();
+  const std::string have_serial = trim.value("serial", "");
+  const std::string new_id = identity.device_id.empty() ? kUnidentifiedDevice : identity.device_id;
+  const bool differs = have_id != kUnidentifiedDevice &&
+                       (have_id != new_id || (!identity.serial.empty() && !have_serial.empty() &&
+                                              have_serial != identity.serial));
+  if (!differs) return Status::Ok();
+  const std::string have = DescribeIdentity(have_id, have_serial);
+  const std::string given = identity.device_id.empty()
+                                ? std::string("no device (no --device-id given)")
+                                : DescribeIdentity(identity.device_id, identity.serial);
+  if (!replace) {
+    return Bad(path, "belongs to " + have + "; refusing to replace it with a trim for " + given +
+                         " (the file is left as it was: write to another file, give the "
+                         "file's --device-id, or replace it with --force)");
+  }
+  if (notes != nullptr) {
+    notes->push_back(path + " belonged to " + have + " and is replaced by a trim for " + given +
+                     " (--force)");
+  }
+  return Status::Ok();
+}
+
 Status WriteTrimSections(const std::string& path, const json& sections,
                          const TrimSectionInfo& info, std::vector<std::string>* notes) {
   if (!sections.is_object() || sections.empty()) {
@@ -544,9 +583,11 @@ Status WriteTrimSections(const std::string& path, const json& sections,
   }
   for (auto it = sections.begin(); it != sections.end(); ++it) {
     if (it.key().empty() || IsTrimMetadataKey(it.key())) {
-      return Bad(path, "'" + it.key() + "' cannot be a section name");
+      return Bad(path, "'" + PrintableForMessage(it.key()) + "' cannot be a section name");
     }
-    if (!it.value().is_object()) return Bad(path + ": " + it.key(), "a section must be an object");
+    if (!it.value().is_object()) {
+      return Bad(path + ": " + PrintableForMessage(it.key()), "a section must be an object");
+    }
   }
   const std::string created = info.created.empty() ? TrimTimestampNow() : info.created;
   json trim;
@@ -578,7 +619,7 @@ Status WriteTrimSections(const std::string& path, const json& sections,
 Status WriteTrimSection(const std::string& path, const std::string& key, const json& section,
                         const TrimSectionInfo& info, std::vector<std::string>* notes) {
   if (key.empty() || IsTrimMetadataKey(key)) {
-    return Bad(path, "'" + key + "' cannot be a section name");
+    return Bad(path, "'" + PrintableForMessage(key) + "' cannot be a section name");
   }
   return WriteTrimSections(path, json{{key, section}}, info, notes);
 }

@@ -238,12 +238,69 @@ TEST(TrimExport, CHeaderPrintsTheBlobFloatsExactly) {
   EXPECT_NE(header.find("\"imu-board-07\", \"SN0042\", \"2024-05-01T12:34:56Z\""), std::string::npos);
   EXPECT_FALSE(TrimToCHeader(t, "T.json", "9lives", &header, nullptr).ok());
   EXPECT_FALSE(TrimToCHeader(t, "T.json", "a-b", &header, nullptr).ok());
+  // Reserved words of C and C++, implementation-reserved names, standard macros, main and the
+  // header's own names cannot name the struct; the default can.
+  for (const char* bad : {"int", "_Bool", "restrict", "class", "and", "xor_eq", "requires",
+                          "_x", "_X", "a__b", "main", "NULL", "errno", "trimlab_trim",
+                          "trimlab_sensor_trim", "trimlab_filter_params", "TRIMLAB_TRIM_X_H_"}) {
+    const Status s = TrimToCHeader(t, "T.json", bad, &header, nullptr);
+    EXPECT_EQ(s.code(), StatusCode::kInvalidInput) << bad;
+    EXPECT_NE(s.message().find(std::string("symbol '") + bad + "'"), std::string::npos) << s.message();
+  }
+  EXPECT_TRUE(CheckCHeaderSymbol(kDefaultCHeaderSymbol).ok());
+  for (const char* good : {"board_trim", "Int", "trim7", "integer", "classic"}) {
+    EXPECT_TRUE(CheckCHeaderSymbol(good).ok()) << good;
+  }
+  // An odd symbol is echoed escaped and cut short.
+  const Status s = CheckCHeaderSymbol("\x1b[2J" + std::string(1000, 'a'));
+  EXPECT_EQ(s.message().find('\x1b'), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("\\x1B[2J"), std::string::npos) << s.message();
+  EXPECT_LT(s.message().size(), 300u) << s.message();
+}
+
+// A temperature order of 2^32 (0 to a 32-bit read) is refused by every export and by verify.
+TEST(TrimExport, TemperatureOrderBeyondInt32IsRefused) {
+  std::string blob, header, text;
+  ASSERT_TRUE(TrimToBlob(SampleTrim(), "T.json", &blob, nullptr).ok());
+  json t = SampleTrim();
+  t["gyroscope"]["temperature"]["order"] = 4294967296LL;
+  const std::string needle = "gyroscope.temperature.order: must be 0, 1 or 2 (is 4294967296)";
+  std::string out = "untouched";
+  Status s = TrimToBlob(t, "T.json", &out, nullptr);
+  EXPECT_NE(s.message().find(needle), std::string::npos) << s.message();
+  EXPECT_EQ(out, "untouched");
+  s = TrimToCHeader(t, "T.json", "board_trim", &header, nullptr);
+  EXPECT_NE(s.message().find(needle), std::string::npos) << s.message();
+  s = CanonicalTrimJson(t, "T.json", &text);
+  EXPECT_NE(s.message().find(needle), std::string::npos) << s.message();
+  s = VerifyBlobAgainstTrim(blob, "B.bin", t, "T.json", nullptr);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find(needle), std::string::npos) << s.message();
+}
+
+// Sections without an encoding are listed in the notes by name, escaped and cut short.
+TEST(TrimExport, NotesEscapeAndShortenSectionNames) {
+  json t = SampleTrim();
+  const std::string name = "\x1b[31mred\x1b[0m" + std::string(1 << 20, 'k');
+  t[name] = {{"x", 1}};
+  std::string blob;
+  std::vector<std::string> notes;
+  ASSERT_TRUE(TrimToBlob(t, "T.json", &blob, &notes).ok());
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0].find('\x1b'), std::string::npos) << notes[0].substr(0, 100);
+  EXPECT_EQ(notes[0].rfind("section '\\x1B[31mred\\x1B[0mkkk", 0), 0u) << notes[0].substr(0, 100);
+  EXPECT_NE(notes[0].find("... (" + std::to_string(name.size()) + " bytes)' has no blob encoding"),
+            std::string::npos)
+      << notes[0].substr(0, 200);
+  EXPECT_LT(notes[0].size(), 200u);
 }
 
 // Compiles the header with the system C compiler, as C99 with warnings as errors, and has the
 // program print the bits of every float; they must equal the blob's.
 TEST(TrimExport, CHeaderCompilesAndHoldsTheBlobFloats) {
-  if (std::system("command -v cc >/dev/null 2>&1") != 0) GTEST_SKIP() << "no C compiler";
+  if (std::system("command -v cc >/dev/null 2>&1") != 0) {
+    FAIL() << "no C compiler (cc) found: this check compiles the exported header";
+  }
   const json t = SampleTrim();
   std::string header, blob;
   ASSERT_TRUE(TrimToCHeader(t, "T.json", "board_trim", &header, nullptr).ok());

@@ -131,6 +131,50 @@ TEST(TrimFile, RejectsBadSensorSections) {
   ExpectRejected(With([](json& t) { t["accelerometer"]["temperature"].erase("ref_c"); }), "ref_c");
 }
 
+// An order is compared as the integer the JSON holds: 2^32 (which a 32-bit read takes for 0),
+// 2^32 + 1, 2^63 - 1, 2^64 - 1 (unsigned) and -1 are refused, naming the value.
+TEST(TrimFile, TemperatureOrderBeyondInt32IsRefused) {
+  const json values[] = {json(4294967296LL), json(4294967297LL), json(9223372036854775807LL),
+                         json(18446744073709551615ULL), json(-1), json(-4294967296LL)};
+  for (const json& order : values) {
+    ExpectRejected(With([&](json& t) { t["accelerometer"]["temperature"]["order"] = order; }),
+                   "accelerometer.temperature.order: must be 0, 1 or 2 (is " + order.dump() + ")");
+  }
+  json text;
+  ASSERT_FALSE(ParseTrimText(With([](json& t) {
+                               t["accelerometer"]["temperature"]["order"] = 4294967296LL;
+                             }).dump(),
+                             "T.json", &text)
+                   .ok());
+}
+
+// Section names come from the file: in messages they are escaped (no terminal control sequence
+// gets through) and cut short (a 10 MB name gives a short message).
+TEST(TrimFile, SectionNamesInMessagesAreEscapedAndShort) {
+  const std::string evil = "\x1b]2;pwned\x07\x1b[2J\r" + std::string(10 << 20, 'n');
+  const Status s = ValidateTrim(With([&](json& t) { t[evil] = 7; }), "T.json");
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.message().find('\x1b'), std::string::npos);
+  EXPECT_EQ(s.message().find('\r'), std::string::npos);
+  EXPECT_NE(s.message().find("T.json: \\x1B]2;pwned\\x07\\x1B[2J\\x0Dnnn"), std::string::npos)
+      << s.message().substr(0, 200);
+  EXPECT_NE(s.message().find("... (" + std::to_string(evil.size()) + " bytes): a section must be an object"),
+            std::string::npos)
+      << s.message().substr(0, 200);
+  EXPECT_LT(s.message().size(), 200u);
+  // UTF-8 stays readable; C1 controls, bidirectional overrides and invalid bytes are escaped.
+  const Status u = ValidateTrim(With([](json& t) {
+                                  t["gyroscope"] = 1;
+                                }),
+                                "T.json");
+  EXPECT_NE(u.message().find("T.json: gyroscope: a section must be an object"), std::string::npos);
+  const std::string mixed = "temp\xC2\xB0" "C \xC2\x9B" "2J \xE2\x80\xAE" "evil \xFF";
+  const Status m = ValidateTrim(With([&](json& t) { t[mixed] = 1; }), "T.json");
+  EXPECT_NE(m.message().find("temp\xC2\xB0" "C \\u009B2J \\u202Eevil \\xFF: a section must be an object"),
+            std::string::npos)
+      << m.message();
+}
+
 TEST(TrimFile, RejectsNonPositiveDefiniteSoftIron) {
   // Symmetric with det > 0 but two negative eigenvalues: a 180-degree turn, no soft iron.
   ExpectRejected(With([](json& t) { t["magnetometer"]["matrix"] = {-1, 0, 0, 0, -1, 0, 0, 0, 1}; }),
@@ -257,6 +301,24 @@ TEST(TrimFile, WriteSectionsMergeAndRecordProvenance) {
   std::string after;
   ASSERT_TRUE(ReadFileToString(path, &after).ok());
   EXPECT_EQ(before, after);
+}
+
+// A merge into an existing file whose temperature order is out of range is refused and leaves
+// the file alone.
+TEST(TrimFile, MergeRefusesAFileWithABadTemperatureOrder) {
+  const std::string path = trimlab::testing::TempPath("trim_file_bad_order.json");
+  json t = ValidTrim();
+  t["accelerometer"]["temperature"]["order"] = 4294967296LL;
+  const std::string text = t.dump(2) + "\n";
+  ASSERT_TRUE(WriteFileAtomically(path, text).ok());
+  const Status s = WriteTrimSection(path, "gyroscope", ValidTrim()["gyroscope"]);
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("temperature.order: must be 0, 1 or 2 (is 4294967296)"),
+            std::string::npos)
+      << s.message();
+  std::string now;
+  ASSERT_TRUE(ReadFileToString(path, &now).ok());
+  EXPECT_EQ(now, text);
 }
 
 TEST(TrimFile, WriteRefusesInvalidSectionsAndForeignFiles) {

@@ -137,21 +137,24 @@ TEST(TrimFilter, EverySingleByteCorruptionIsRejected) {
   EXPECT_EQ(accepted, 0);
 }
 
+// Values outside the table's ranges (which hold in float too) are refused naming the value and
+// the range: one that would be 0 in float, one beyond the float range.
 TEST(TrimFilter, ValuesThatLoseTheirRangeInFloatAreRefused) {
   ParamsD p = Tuned();
   p.accel_gate = 1e-50;  // positive in double, 0 in float
   std::string blob;
   Status s = TrimToBlob(TrimWithFilter(p), "T.json", &blob, nullptr);
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("orientation_filter.params.accel_gate: value 1e-50 becomes 0.0 in "
-                             "float"),
+  EXPECT_NE(s.message().find("orientation_filter: params.accel_gate: value 1e-50 is outside its "
+                             "range [0.001, 1000000] m/s^2"),
             std::string::npos)
       << s.message();
   p = Tuned();
   p.mag_new_time = 1e39;
   s = TrimToBlob(TrimWithFilter(p), "T.json", &blob, nullptr);
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("mag_new_time: value 1e+39 does not fit a float"), std::string::npos)
+  EXPECT_NE(s.message().find("mag_new_time: value 1e+39 is outside its range [0, 86400] s"),
+            std::string::npos)
       << s.message();
   // An extra section cannot take the filter's id.
   s = TrimToBlob(TrimWithFilter(Tuned()), "T.json", &blob, nullptr,
@@ -240,7 +243,8 @@ TEST(TrimFilter, SetFromFilterJsonIsReproducible) {
 }
 
 // The blob's parameter ids cover FILTER.json's table with the same names and units, and the
-// device reader's range rules accept and refuse exactly what the FILTER.json loader does.
+// device reader's ranges accept and refuse exactly what the FILTER.json loader does: at the
+// limits, just outside them, at 0 and at -1e-3.
 TEST(TrimFilter, BlobTableAgreesWithFilterJson) {
   const auto& table = FilterParamTable();
   ASSERT_EQ(table.size(), kTrimBlobFilterParamCount)
@@ -253,13 +257,25 @@ TEST(TrimFilter, BlobTableAgreesWithFilterJson) {
     ASSERT_NE(info, nullptr) << kTrimBlobFilterParamNames[i];
     EXPECT_STREQ(info->unit, kTrimBlobFilterParamUnits[i]) << info->name;
     EXPECT_EQ(info->member, kTrimBlobFilterParamMembers<double>[i]) << info->name;
-    for (double v : {0.0, -1e-3}) {
+    const double lo = info->spec->min, hi = info->spec->max;
+    for (double v : {0.0, -1e-3, lo, hi, std::nextafter(lo, -INFINITY), std::nextafter(hi, INFINITY),
+                     lo * (1 - 1e-6) - 1e-300, hi * (1 + 1e-6) + 1e-300}) {
       json j = {{"format", kFilterFormat}, {"version", kFilterVersion},
                 {"params", {{info->name, v}}}};
       ParamsD p;
       const bool json_ok = FilterParamsFromJson(j, "F", &p).ok();
-      EXPECT_EQ(json_ok, TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], static_cast<float>(v)))
-          << info->name << " = " << v;
+      const bool float_ok = TrimBlobFilterParamValueOk(i, static_cast<float>(v));
+      if (v >= lo && v <= hi) {
+        EXPECT_TRUE(json_ok && float_ok) << info->name << " = " << v;
+      } else if (static_cast<float>(v) != static_cast<float>(lo) &&
+                 static_cast<float>(v) != static_cast<float>(hi)) {
+        // (A double just outside a limit can round onto the float limit; the loader refuses it
+        // in double, so it never reaches the float check.)
+        EXPECT_EQ(json_ok, float_ok) << info->name << " = " << v;
+        EXPECT_FALSE(json_ok) << info->name << " = " << v;
+      } else {
+        EXPECT_FALSE(json_ok) << info->name << " = " << v;
+      }
     }
   }
 }
@@ -267,7 +283,9 @@ TEST(TrimFilter, BlobTableAgreesWithFilterJson) {
 // The C header's trimlab_filter_params holds the blob's floats: compiled with the system C
 // compiler, its bits are printed and compared.
 TEST(TrimFilter, CHeaderHoldsTheBlobParameters) {
-  if (std::system("command -v cc >/dev/null 2>&1") != 0) GTEST_SKIP() << "no C compiler";
+  if (std::system("command -v cc >/dev/null 2>&1") != 0) {
+    FAIL() << "no C compiler (cc) found: this check compiles the exported header";
+  }
   const json t = TrimWithFilter(Tuned());
   std::string header, blob;
   ASSERT_TRUE(TrimToCHeader(t, "T.json", "board_trim", &header, nullptr).ok());

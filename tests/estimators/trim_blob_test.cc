@@ -450,19 +450,30 @@ TEST(TrimBlobFilter, MalformedSectionsAreRejectedBehindAValidCrc) {
   bad[22] = 1;
   FixCrc(&bad);
   EXPECT_EQ(Read(bad), TrimBlobError::kBadSectionHeader);
-  // Every value non-finite in turn, and out of its sign rule where it has one.
+  // Every value non-finite in turn, and just outside its range on either side (below a
+  // positive minimum, and the sign rules: 0 where the minimum is positive, -1e-3 where it is 0);
+  // the limits themselves are accepted.
   for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
     bad = b;
     blob_detail::StoreU32(bad.data() + 24 + 4 * i, 0x7FC00000u);
     FixCrc(&bad);
     EXPECT_EQ(Read(bad), TrimBlobError::kBadValue) << kTrimBlobFilterParamNames[i];
-    const uint8_t rule = kTrimBlobFilterParamRules[i];
-    if (rule == kTrimBlobParamAny) continue;
-    bad = b;
-    blob_detail::StoreU32(bad.data() + 24 + 4 * i,
-                          blob_detail::FloatToBits(rule == kTrimBlobParamPositive ? 0.0f : -1e-3f));
-    FixCrc(&bad);
-    EXPECT_EQ(Read(bad), TrimBlobError::kBadValue) << kTrimBlobFilterParamNames[i];
+    const float lo = kOrientationFilterParamMin<float>[i], hi = kOrientationFilterParamMax<float>[i];
+    std::vector<float> outside = {std::nextafter(lo, -INFINITY), std::nextafter(hi, INFINITY)};
+    if (lo > 0.0f) outside.push_back(0.0f);
+    if (lo == 0.0f) outside.push_back(-1e-3f);
+    for (float v : outside) {
+      bad = b;
+      blob_detail::StoreU32(bad.data() + 24 + 4 * i, blob_detail::FloatToBits(v));
+      FixCrc(&bad);
+      EXPECT_EQ(Read(bad), TrimBlobError::kBadValue) << kTrimBlobFilterParamNames[i] << " = " << v;
+    }
+    for (float v : {lo, hi}) {
+      Bytes ok = b;
+      blob_detail::StoreU32(ok.data() + 24 + 4 * i, blob_detail::FloatToBits(v));
+      FixCrc(&ok);
+      EXPECT_EQ(Read(ok), TrimBlobError::kOk) << kTrimBlobFilterParamNames[i] << " = " << v;
+    }
   }
   // A non-finite value beyond the known ids is refused too.
   bad = FilterOnly(tuned, kTrimBlobFilterParamCount + 1);
@@ -493,13 +504,20 @@ TEST(TrimBlobFilter, TableCoversEveryParameter) {
     EXPECT_EQ(p.*(kTrimBlobFilterParamMembers<float>[i]), static_cast<float>(i))
         << kTrimBlobFilterParamNames[i] << " shares a member with another id";
   }
-  // The defaults pass their own rules.
+  // The defaults pass their own ranges, in float and in double, and are the table's defaults.
   const OrientationFilterParams<float> d;
+  const OrientationFilterParams<double> dd;
   for (uint16_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
-    EXPECT_TRUE(TrimBlobParamValueOk(kTrimBlobFilterParamRules[i],
-                                     d.*(kTrimBlobFilterParamMembers<float>[i])))
+    EXPECT_TRUE(TrimBlobFilterParamValueOk(i, d.*(kTrimBlobFilterParamMembers<float>[i])))
         << kTrimBlobFilterParamNames[i];
+    EXPECT_TRUE(OrientationFilterParamInRange(i, dd.*(kOrientationFilterParamMembers<double>[i])))
+        << kTrimBlobFilterParamNames[i];
+    EXPECT_EQ(dd.*(kOrientationFilterParamMembers<double>[i]),
+              kOrientationFilterParamSpecs[i].default_value)
+        << kTrimBlobFilterParamNames[i];
+    EXPECT_STREQ(kOrientationFilterParamSpecs[i].name, kTrimBlobFilterParamNames[i]);
   }
+  EXPECT_FALSE(OrientationFilterParamInRange(kOrientationFilterParamCount, 1.0f));
 }
 
 TEST(TrimBlobWriter, SmallBufferReportsTheSizeNeeded) {

@@ -67,9 +67,8 @@ void CheckAccepted(const uint8_t* blob, size_t size, const TrimBlobContents& c) 
     Check(c.filter_param_count >= 1);
     Check(c.filter_parameters.size == 4u + 4u * c.filter_param_count);
     for (uint16_t i = 0; i < trimlab::kTrimBlobFilterParamCount; ++i) {
-      Check(trimlab::TrimBlobParamValueOk(
-          trimlab::kTrimBlobFilterParamRules[i],
-          c.filter_params.*(trimlab::kTrimBlobFilterParamMembers<float>[i])));
+      Check(trimlab::TrimBlobFilterParamValueOk(
+          i, c.filter_params.*(trimlab::kTrimBlobFilterParamMembers<float>[i])));
     }
   }
   // Write the decoded sections again: the reader must accept the result and decode the same.

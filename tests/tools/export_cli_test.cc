@@ -2,6 +2,7 @@
 // mismatching blobs; outputs written atomically (an error leaves an existing file untouched).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <string>
 
 #include "cli_util.h"
@@ -87,6 +88,141 @@ TEST_F(ExportCli, HeaderAndCanonicalJson) {
   EXPECT_EQ(RunCli("export --trim " + trim_ + " --format c-header --symbol 7x --output " + header)
                 .exit_code,
             2);
+}
+
+// A temperature order of 2^32 is refused by export and verify (exit 2, naming the value), and a
+// section name with terminal escape sequences reaches the terminal escaped and cut short.
+TEST_F(ExportCli, OddTrimsGetClearAnswers) {
+  const std::string blob = TempPath("export_odd.bin");
+  ASSERT_EQ(RunCli("export --trim " + trim_ + " --format blob --output " + blob).exit_code, 0);
+  std::string text = kTrim;
+  text.replace(text.find("\"order\": 1"), 10, "\"order\": 4294967296");
+  const std::string odd = TempPath("export_odd.json");
+  WriteText(odd, text);
+  const std::string out = TempPath("export_odd_out.bin");
+  const std::string needle = "accelerometer.temperature.order: must be 0, 1 or 2 (is 4294967296)";
+  CliResult r = RunCli("export --trim " + odd + " --format blob --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(needle), std::string::npos) << r.out;
+  r = RunCli("export --trim " + odd + " --format c-header --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  r = RunCli("verify --blob " + blob + " --trim " + odd);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(needle), std::string::npos) << r.out;
+
+  text = kTrim;
+  const std::string name = "\\u001b]2;owned\\u0007\\u001b[2J" + std::string(100000, 'z');
+  text.insert(text.rfind('}'), ", \"" + name + "\": {\"a\": 1}\n");
+  WriteText(odd, text);
+  r = RunCli("export --trim " + odd + " --format blob --output " + out);
+  EXPECT_EQ(r.exit_code, 0) << r.out.substr(0, 300);
+  EXPECT_EQ(r.out.find('\x1b'), std::string::npos) << r.out.substr(0, 300);
+  EXPECT_EQ(r.out.find('\x07'), std::string::npos) << r.out.substr(0, 300);
+  EXPECT_NE(r.out.find("note: section '\\x1B]2;owned\\x07\\x1B[2Jzzz"), std::string::npos)
+      << r.out.substr(0, 300);
+  EXPECT_LT(r.out.size(), 1000u) << r.out.substr(0, 300);
+}
+
+// A symbol that is a C or C++ reserved word (or otherwise cannot name the struct) is usage:
+// exit 2 naming it, and an existing output is left alone.
+TEST_F(ExportCli, ReservedWordSymbolsAreRefused) {
+  const std::string header = TempPath("export_reserved.h");
+  WriteText(header, "keep me");
+  for (const char* symbol : {"int", "class", "and", "_Bool", "__x", "_Trim", "main", "NULL",
+                             "trimlab_trim", "trimlab_filter_params", "TRIMLAB_TRIM_TYPES_2_DEFINED"}) {
+    const CliResult r = RunCli("export --trim " + trim_ + " --format c-header --symbol " + symbol +
+                               " --output " + header);
+    EXPECT_EQ(r.exit_code, 2) << symbol << "\n" << r.out;
+    EXPECT_NE(r.out.find(std::string("symbol '") + symbol + "'"), std::string::npos) << r.out;
+  }
+  EXPECT_EQ(ReadText(header), "keep me");
+}
+
+// The header compiles as written by default (no --symbol) and with a named symbol, both
+// included in one translation unit (the shared types are guarded), as C99 and as C++17 with
+// warnings as errors, and for a Cortex-M with the cross compiler. Each compiler is its own test
+// (its own ctest entry) and a missing compiler fails it, naming the compiler: the header is what
+// firmware builds from, so "not checked" must not read as "passed".
+class CHeaderCompiles : public ExportCli {
+ protected:
+  static bool Have(const std::string& tool) {
+    return std::system(("command -v " + tool + " >/dev/null 2>&1").c_str()) == 0;
+  }
+  // Exports the default and the named header into this test's directory and writes a program
+  // using both; returns the path of the program's source (empty on failure, with the reason
+  // recorded).
+  std::string ExportHeadersAndProgram(const std::string& extension) {
+    const std::string dir = TestTempDir();
+    CliResult r = RunCli("export --trim " + trim_ + " --format c-header --output " + dir +
+                         "/default_trim.h");
+    EXPECT_EQ(r.exit_code, 0) << r.out;
+    r = RunCli("export --trim " + trim_ + " --format c-header --symbol board_trim --output " +
+               dir + "/board_trim.h");
+    EXPECT_EQ(r.exit_code, 0) << r.out;
+    EXPECT_NE(ReadText(dir + "/default_trim.h").find("static const trimlab_trim trimlab_device_trim = {"),
+              std::string::npos);
+    const std::string source = dir + "/use_trim." + extension;
+    WriteText(source,
+              "#include \"default_trim.h\"\n#include \"board_trim.h\"\n"
+              "#include \"board_trim.h\" /* the include guard holds */\n"
+              "float trim_sum(void);\n"
+              "float trim_sum(void) {\n"
+              "  const trimlab_trim* t[2] = {&trimlab_device_trim, &board_trim};\n"
+              "  float s = 0.0f;\n"
+              "  int i, k;\n"
+              "  for (i = 0; i < 2; ++i) {\n"
+              "    for (k = 0; k < 3; ++k) s += t[i]->magnetometer.offset[k];\n"
+              "    s += t[i]->accelerometer.temp_coeffs[0][0] + (float)t[i]->accelerometer.temp_order;\n"
+              "    s += (float)t[i]->orientation_filter.present + (float)(t[i]->trim_id & 1u);\n"
+              "    if (t[i]->device_id[0] != 'b' || t[i]->serial[0] != 'S') s += 1000.0f;\n"
+              "  }\n"
+              "  return s;\n"
+              "}\n"
+              "int main(void) {\n"
+              "  const float want = 2.0f * (12.5f - 30.25f + 4.125f + 0.001f + 1.0f);\n"
+              "  const float got = trim_sum() - (float)(trimlab_device_trim.trim_id & 1u) -\n"
+              "                    (float)(board_trim.trim_id & 1u);\n"
+              "  return got - want < 1e-3f && want - got < 1e-3f ? 0 : 1;\n"
+              "}\n");
+    return source;
+  }
+  // Compiles (and, for host compilers, links and runs) `source`; the command's output is shown
+  // on failure.
+  void Compile(const std::string& compiler, const std::string& flags, const std::string& source,
+               bool run) {
+    const std::string dir = TestTempDir();
+    const std::string out = dir + "/" + compiler + (run ? ".exe" : ".o");
+    std::string cmd = compiler + " " + flags + " -I" + dir + (run ? " -o " : " -c -o ") + out +
+                      " " + source + " > " + dir + "/compile.log 2>&1";
+    if (run) cmd += " && " + out;
+    EXPECT_EQ(std::system(cmd.c_str()), 0)
+        << cmd << "\n" << ReadText(dir + "/compile.log") << "\n" << ReadText(dir + "/default_trim.h");
+  }
+};
+
+TEST_F(CHeaderCompiles, AsC99WithGcc) {
+  if (!Have("gcc")) FAIL() << "gcc not found: this check compiles the exported C header as C99";
+  const std::string source = ExportHeadersAndProgram("c");
+  Compile("gcc", "-std=c99 -Wall -Wextra -Werror -pedantic", source, /*run=*/true);
+}
+
+TEST_F(CHeaderCompiles, AsCxx17WithGxx) {
+  if (!Have("g++")) FAIL() << "g++ not found: this check compiles the exported C header as C++17";
+  const std::string source = ExportHeadersAndProgram("cc");
+  Compile("g++", "-std=c++17 -Wall -Wextra -Werror -pedantic", source, /*run=*/true);
+}
+
+TEST_F(CHeaderCompiles, ForCortexMWithArmNoneEabiGcc) {
+  if (!Have("arm-none-eabi-gcc")) {
+    FAIL() << "arm-none-eabi-gcc not found: this check compiles the exported C header for a "
+              "Cortex-M as firmware does; install the cross compiler with "
+              "scripts/install-deps.sh --all (Debian gcc-arm-none-eabi)";
+  }
+  const std::string source = ExportHeadersAndProgram("c");
+  Compile("arm-none-eabi-gcc",
+          "-std=c99 -Wall -Wextra -Werror -pedantic -mcpu=cortex-m4 -mthumb -mfloat-abi=hard "
+          "-mfpu=fpv4-sp-d16 -Os",
+          source, /*run=*/false);
 }
 
 TEST_F(ExportCli, BadInputIsExit2AndLeavesOutputsAlone) {

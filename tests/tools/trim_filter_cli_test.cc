@@ -106,12 +106,48 @@ TEST_F(FilterCli, BadFilterJsonIsExit2AndWritesNothing) {
   r = RunCli("export --trim " + trim_ + " --filter-params " + TempPath("no_such_filter.json") +
              " --format blob --output " + out);
   EXPECT_EQ(r.exit_code, 2) << r.out;
-  // A value a float turns into one the filter cannot use.
+  // A value a float would turn into one the filter cannot use is outside the range.
   WriteText(bad, R"({"format": "trimlab-filter", "version": 1, "params": {"accel_gate": 1e-60}})");
   r = RunCli("export --trim " + trim_ + " --filter-params " + bad + " --format blob --output " + out);
   EXPECT_EQ(r.exit_code, 2) << r.out;
-  EXPECT_NE(r.out.find("accel_gate: value 1e-60 becomes 0.0 in float"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("accel_gate: value 1e-60 is outside its range"), std::string::npos) << r.out;
   EXPECT_EQ(ReadText(out), "keep me");
+}
+
+// A parameter outside its range (gyro_noise_density 1e300 once made fuse write NaN on every row
+// with exit 0) is refused by fuse, export and verify: exit 2 naming the value and the range,
+// nothing written.
+TEST_F(FilterCli, OutOfRangeParametersAreRefusedEverywhere) {
+  const std::string huge = TempPath("filter_huge.json");
+  WriteText(huge, R"({"format": "trimlab-filter", "version": 1,
+    "params": {"gyro_noise_density": 1e300}})");
+  const std::string needle =
+      huge + ": params.gyro_noise_density: value 1e+300 is outside its range [1e-09, 1] "
+             "rad/s/sqrt(Hz)";
+  std::string cap = "t,ax,ay,az,gx,gy,gz\n";
+  for (int i = 0; i < 200; ++i) cap += std::to_string(0.01 * i) + ",0,0,9.80665,0.001,0,0\n";
+  const std::string capture = TempPath("filter_huge.csv");
+  WriteText(capture, cap);
+  const std::string out = TempPath("filter_huge_out.csv");
+  CliResult r = RunCli("fuse --input " + capture + " --filter imu --filter-params " + huge +
+                       " --output " + out);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(needle), std::string::npos) << r.out;
+  EXPECT_EQ(ReadText(out), "");
+  // The same capture with the defaults runs (the refusal is the parameter's).
+  r = RunCli("fuse --input " + capture + " --filter imu --output " + out);
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(ReadText(out).find("nan"), std::string::npos);
+  const std::string blob = TempPath("filter_huge.bin");
+  r = RunCli("export --trim " + trim_ + " --filter-params " + huge + " --format blob --output " +
+             blob);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(needle), std::string::npos) << r.out;
+  ASSERT_EQ(RunCli("export --trim " + trim_ + " --filter-params " + filter_ +
+                   " --format blob --output " + blob).exit_code, 0);
+  r = RunCli("verify --blob " + blob + " --trim " + trim_ + " --filter-params " + huge);
+  EXPECT_EQ(r.exit_code, 2) << r.out;
+  EXPECT_NE(r.out.find(needle), std::string::npos) << r.out;
 }
 
 }  // namespace

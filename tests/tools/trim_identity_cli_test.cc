@@ -171,5 +171,46 @@ TEST(TrimIdentityCli, ConvertTakesTheSharedFlags) {
             2);
 }
 
+// convert --from replaces the whole output file: another device's trim file is refused (exit 2,
+// file untouched) unless --force, as mag and imu refuse; the same device, an unidentified trim
+// and a new file pass; without --device-id a named device's file is refused too.
+TEST(TrimIdentityCli, ConvertFromRefusesAnotherDevicesFile) {
+  const std::string param = TempPath("identity_from.param");
+  WriteText(param, "COMPASS_OFS_X,10\nCOMPASS_OFS_Y,-20\nCOMPASS_OFS_Z,5\n");
+  const std::string out = TempPath("identity_from.json");
+  CliResult r = RunCli("convert --from ardupilot --input " + param + " --output " + out +
+                       " --device-id board-3 --serial S3");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const std::string before = ReadText(out);
+  // Another device, another serial, or no device at all: refused, the file left as it was.
+  for (const std::string flags : {" --device-id board-4", " --device-id board-3 --serial S4", ""}) {
+    r = RunCli("convert --from ardupilot --input " + param + " --output " + out + flags);
+    EXPECT_EQ(r.exit_code, 2) << flags << "\n" << r.out;
+    EXPECT_NE(r.out.find(out + ": belongs to device 'board-3' (serial 'S3'); refusing to replace it"),
+              std::string::npos)
+        << r.out;
+    EXPECT_EQ(ReadText(out), before);
+  }
+  // The same device: replaced.
+  r = RunCli("convert --from ardupilot --input " + param + " --output " + out +
+             " --device-id board-3 --serial S3");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  // --force replaces another device's file, saying so.
+  r = RunCli("convert --from ardupilot --input " + param + " --output " + out +
+             " --device-id board-4 --force");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("belonged to device 'board-3' (serial 'S3') and is replaced by a trim for "
+                       "device 'board-4' (--force)"),
+            std::string::npos)
+      << r.out;
+  EXPECT_EQ(Load(out)["device_id"], "board-4");
+  // An unidentified trim may be replaced by anyone.
+  const std::string anon = TempPath("identity_from_anon.json");
+  ASSERT_EQ(RunCli("convert --from ardupilot --input " + param + " --output " + anon).exit_code, 0);
+  r = RunCli("convert --from ardupilot --input " + param + " --output " + anon + " --device-id b5");
+  EXPECT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_EQ(Load(anon)["device_id"], "b5");
+}
+
 }  // namespace
 }  // namespace trimlab::testing

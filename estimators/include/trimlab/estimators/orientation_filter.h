@@ -42,6 +42,7 @@
 
 #include <Eigen/Core>
 
+#include "trimlab/estimators/orientation_filter_params.h"
 #include "trimlab/estimators/rotations.h"
 
 namespace trimlab {
@@ -170,94 +171,9 @@ enum OrientationFlag : uint32_t {
   kOrientationInvalidInput = 1u << 7,  // non-finite or zero input ignored in this update
 };
 
-// Tuning values in physical units. Defaults: kDefault (below), the one parameter set used for all
-// BROAD trials (docs/filters.md, "Parameters").
-template <typename T>
-struct OrientationFilterParams {
-  // Gyroscope white noise density, rad/s/sqrt(Hz): process noise of the attitude error. It is the
-  // effective figure (sensor noise plus unmodelled scale and alignment errors), larger than a
-  // datasheet's angle random walk.
-  T gyro_noise_density = T(7.0e-4);
-  // Rate-proportional part of the gyroscope noise, sqrt(s): scale-factor and axis-alignment
-  // errors make the attitude error grow with |omega|; adds (gyro_rate_noise * |omega|)^2 to the
-  // density squared.
-  T gyro_rate_noise = T(1.0e-4);
-  // Gyroscope bias random walk density, rad/s^2/sqrt(Hz) (bias instability as a random walk).
-  T gyro_bias_random_walk = T(1.0e-5);
-  // Initial gyroscope bias uncertainty, rad/s (1 sigma) and the largest bias believed, rad/s.
-  T gyro_bias_sigma_init = T(0.5 * 0.017453292519943295);
-  T gyro_bias_max = T(2.0 * 0.017453292519943295);
-  // Accelerometer: error of the low-pass filtered specific force against gravity, m/s^2 (1 sigma
-  // per update: what is left of linear acceleration and sensor noise after the low-pass), and
-  // the low-pass lag in the almost inertial frame, s: a second-order Butterworth filter whose
-  // low-frequency group delay is accel_filter_tau (natural frequency sqrt(2) / tau, cut-off
-  // sqrt(2) / (2 pi tau) Hz); 0 = no filter (the raw accelerometer, accel_noise its raw noise).
-  T accel_noise = T(0.01);
-  T accel_filter_tau = T(2.5);
-  // Acceleration gating: the accelerometer noise is inflated by (1 + (d / accel_gate)^2), where d
-  // is the low-pass RMS of |f| - gravity (m/s^2). Larger values gate less.
-  T accel_gate = T(10.0);
-  T gravity = T(9.80665);  // m/s^2
-  // Magnetometer noise, uT (1 sigma per update): heading noise is mag_noise / horizontal field.
-  T mag_noise = T(5.0);
-  // Declination, rad (east of true north positive): 0 keeps the earth frame on magnetic north.
-  T declination = T(0);
-
-  // Rest detection: deviations of gyroscope (rad/s) and accelerometer (m/s^2) from their low-pass
-  // values (time constant rest_filter_tau, s) below these for rest_min_time (s).
-  T rest_gyro_threshold = T(2.0 * 0.017453292519943295);
-  T rest_accel_threshold = T(0.5);
-  T rest_filter_tau = T(0.5);
-  T rest_min_time = T(1.5);
-
-  // Magnetic disturbance detection and rejection.
-  T mag_norm_threshold = T(0.1);                          // relative to the reference norm
-  T mag_dip_threshold = T(10.0 * 0.017453292519943295);   // rad
-  T mag_current_tau = T(0.05);                            // s, smoothing of norm and dip
-  T mag_ref_tau = T(20.0);                                // s, adaptation of the reference
-  T mag_new_time = T(20.0);                               // s, accept a new homogeneous field
-  T mag_new_first_time = T(5.0);                          // s, accept the first field
-  T mag_new_min_gyro = T(20.0 * 0.017453292519943295);    // rad/s, motion needed to count time
-  T mag_min_undisturbed_time = T(0.5);                    // s, within thresholds to clear
-  T mag_max_rejection_time = T(60.0);                     // s, ignore a disturbed field at most
-  T mag_rejection_factor = T(2.0);  // heading noise factor after that, and recovery speed
-
-  template <typename U>
-  OrientationFilterParams<U> cast() const {
-    OrientationFilterParams<U> o;
-    o.gyro_noise_density = U(gyro_noise_density);
-    o.gyro_rate_noise = U(gyro_rate_noise);
-    o.gyro_bias_random_walk = U(gyro_bias_random_walk);
-    o.gyro_bias_sigma_init = U(gyro_bias_sigma_init);
-    o.gyro_bias_max = U(gyro_bias_max);
-    o.accel_noise = U(accel_noise);
-    o.accel_filter_tau = U(accel_filter_tau);
-    o.accel_gate = U(accel_gate);
-    o.gravity = U(gravity);
-    o.mag_noise = U(mag_noise);
-    o.declination = U(declination);
-    o.rest_gyro_threshold = U(rest_gyro_threshold);
-    o.rest_accel_threshold = U(rest_accel_threshold);
-    o.rest_filter_tau = U(rest_filter_tau);
-    o.rest_min_time = U(rest_min_time);
-    o.mag_norm_threshold = U(mag_norm_threshold);
-    o.mag_dip_threshold = U(mag_dip_threshold);
-    o.mag_current_tau = U(mag_current_tau);
-    o.mag_ref_tau = U(mag_ref_tau);
-    o.mag_new_time = U(mag_new_time);
-    o.mag_new_first_time = U(mag_new_first_time);
-    o.mag_new_min_gyro = U(mag_new_min_gyro);
-    o.mag_min_undisturbed_time = U(mag_min_undisturbed_time);
-    o.mag_max_rejection_time = U(mag_max_rejection_time);
-    o.mag_rejection_factor = U(mag_rejection_factor);
-    return o;
-  }
-
-  static const OrientationFilterParams& Default() {
-    static const OrientationFilterParams kDefault{};
-    return kDefault;
-  }
-};
+// Tuning values in physical units: OrientationFilterParams<T>, its members, units, defaults and
+// ranges generated from the one parameter table in estimators/orientation_filter_params.h (the
+// defaults are the one set used for all BROAD trials, docs/filters.md, "Parameters").
 
 // Values derived from the parameters and the sample time: the one place where densities become
 // discrete variances (Compute()).

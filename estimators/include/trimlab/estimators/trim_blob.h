@@ -67,84 +67,24 @@ inline constexpr uint16_t kTrimBlobMaxIdLength = 64;  // device_id and serial, p
 // filter parameter gets the next id. A reader takes the ids it knows, leaves parameters the blob
 // does not hold (N smaller than it knows: an older blob) at their defaults, and skips ids beyond
 // the ones it knows (a newer blob), after checking that they are finite.
-inline constexpr uint16_t kTrimBlobFilterParamCount = 25;
-
-// What a parameter's value must satisfy (the filter divides by it or takes its root).
-enum TrimBlobParamRule : uint8_t {
-  kTrimBlobParamAny = 0,          // any finite value
-  kTrimBlobParamNonNegative = 1,  // >= 0
-  kTrimBlobParamPositive = 2,     // > 0
-};
+// The ids, names, units and ranges are the rows of the one parameter table
+// (estimators/orientation_filter_params.h); these names are the blob's view of it.
+inline constexpr uint16_t kTrimBlobFilterParamCount = kOrientationFilterParamCount;
+static_assert(kTrimBlobFilterParamCount == 25,
+              "a filter parameter was added: give it the next id and update docs/trim-format.md");
 
 // Member of OrientationFilterParams<T> per parameter id.
 template <typename T>
-inline constexpr T OrientationFilterParams<T>::*kTrimBlobFilterParamMembers[kTrimBlobFilterParamCount] = {
-    &OrientationFilterParams<T>::gyro_noise_density,        // 0
-    &OrientationFilterParams<T>::gyro_rate_noise,           // 1
-    &OrientationFilterParams<T>::gyro_bias_random_walk,     // 2
-    &OrientationFilterParams<T>::gyro_bias_sigma_init,      // 3
-    &OrientationFilterParams<T>::gyro_bias_max,             // 4
-    &OrientationFilterParams<T>::accel_noise,               // 5
-    &OrientationFilterParams<T>::accel_filter_tau,          // 6
-    &OrientationFilterParams<T>::accel_gate,                // 7
-    &OrientationFilterParams<T>::gravity,                   // 8
-    &OrientationFilterParams<T>::mag_noise,                 // 9
-    &OrientationFilterParams<T>::declination,               // 10
-    &OrientationFilterParams<T>::rest_gyro_threshold,       // 11
-    &OrientationFilterParams<T>::rest_accel_threshold,      // 12
-    &OrientationFilterParams<T>::rest_filter_tau,           // 13
-    &OrientationFilterParams<T>::rest_min_time,             // 14
-    &OrientationFilterParams<T>::mag_norm_threshold,        // 15
-    &OrientationFilterParams<T>::mag_dip_threshold,         // 16
-    &OrientationFilterParams<T>::mag_current_tau,           // 17
-    &OrientationFilterParams<T>::mag_ref_tau,               // 18
-    &OrientationFilterParams<T>::mag_new_time,              // 19
-    &OrientationFilterParams<T>::mag_new_first_time,        // 20
-    &OrientationFilterParams<T>::mag_new_min_gyro,          // 21
-    &OrientationFilterParams<T>::mag_min_undisturbed_time,  // 22
-    &OrientationFilterParams<T>::mag_max_rejection_time,    // 23
-    &OrientationFilterParams<T>::mag_rejection_factor,      // 24
-};
-
-inline constexpr uint8_t kTrimBlobFilterParamRules[kTrimBlobFilterParamCount] = {
-    kTrimBlobParamPositive,     kTrimBlobParamNonNegative, kTrimBlobParamNonNegative,  // 0-2
-    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamPositive,     // 3-5
-    kTrimBlobParamNonNegative,  kTrimBlobParamPositive,    kTrimBlobParamPositive,     // 6-8
-    kTrimBlobParamPositive,     kTrimBlobParamAny,         kTrimBlobParamAny,          // 9-11
-    kTrimBlobParamAny,          kTrimBlobParamNonNegative, kTrimBlobParamAny,          // 12-14
-    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamNonNegative,  // 15-17
-    kTrimBlobParamNonNegative,  kTrimBlobParamAny,         kTrimBlobParamAny,          // 18-20
-    kTrimBlobParamAny,          kTrimBlobParamAny,         kTrimBlobParamAny,          // 21-23
-    kTrimBlobParamPositive,                                                            // 24
-};
-
+inline constexpr auto& kTrimBlobFilterParamMembers = kOrientationFilterParamMembers<T>;
 // Names (as in FILTER.json) and units per parameter id, for tools and documentation. The reader
 // does not use them, so they cost a device nothing unless it prints them.
-inline constexpr const char* kTrimBlobFilterParamNames[kTrimBlobFilterParamCount] = {
-    "gyro_noise_density",   "gyro_rate_noise",         "gyro_bias_random_walk",
-    "gyro_bias_sigma_init", "gyro_bias_max",           "accel_noise",
-    "accel_filter_tau",     "accel_gate",              "gravity",
-    "mag_noise",            "declination",             "rest_gyro_threshold",
-    "rest_accel_threshold", "rest_filter_tau",         "rest_min_time",
-    "mag_norm_threshold",   "mag_dip_threshold",       "mag_current_tau",
-    "mag_ref_tau",          "mag_new_time",            "mag_new_first_time",
-    "mag_new_min_gyro",     "mag_min_undisturbed_time", "mag_max_rejection_time",
-    "mag_rejection_factor",
-};
-inline constexpr const char* kTrimBlobFilterParamUnits[kTrimBlobFilterParamCount] = {
-    "rad/s/sqrt(Hz)", "sqrt(s)", "rad/s^2/sqrt(Hz)", "rad/s", "rad/s", "m/s^2", "s", "m/s^2",
-    "m/s^2",          "uT",      "rad",              "rad/s", "m/s^2", "s",     "s", "1",
-    "rad",            "s",       "s",                "s",     "s",     "rad/s", "s", "s",
-    "1",
-};
+inline constexpr auto& kTrimBlobFilterParamNames = kOrientationFilterParamNames;
+inline constexpr auto& kTrimBlobFilterParamUnits = kOrientationFilterParamUnits;
 
-// Whether `v` is an acceptable value for a parameter with `rule` (finite, and the sign rule).
+// Whether `v` is an acceptable value for parameter `id` (finite and within the table's range).
 template <typename T>
-inline bool TrimBlobParamValueOk(uint8_t rule, const T& v) {
-  if (!std::isfinite(v)) return false;
-  if (rule == kTrimBlobParamPositive) return v > T(0);
-  if (rule == kTrimBlobParamNonNegative) return v >= T(0);
-  return true;
+inline bool TrimBlobFilterParamValueOk(uint16_t id, const T& v) {
+  return OrientationFilterParamInRange(id, v);
 }
 
 enum class TrimBlobError : uint8_t {
@@ -358,7 +298,7 @@ inline TrimBlobError ParseFilterParams(const uint8_t* b, uint32_t size,
     if (!FiniteBits(bits)) return TrimBlobError::kBadValue;
     if (i >= kTrimBlobFilterParamCount) continue;
     const float v = BitsToFloat(bits);
-    if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], v)) return TrimBlobError::kBadValue;
+    if (!TrimBlobFilterParamValueOk(static_cast<uint16_t>(i), v)) return TrimBlobError::kBadValue;
     out->*(kTrimBlobFilterParamMembers<float>[i]) = v;
   }
   *count = n;
@@ -534,7 +474,7 @@ class TrimBlobWriter {
   }
 
   // The orientation-filter parameters (section 0x0100), all kTrimBlobFilterParamCount of them.
-  // Fails for a value outside its rule (non-finite, or a sign the filter cannot use).
+  // Fails for a value outside its range (non-finite, or beyond the table's limits).
   bool AddFilterParams(const OrientationFilterParams<float>& p) {
     using namespace blob_detail;
     uint8_t body[4 + 4 * kTrimBlobFilterParamCount];
@@ -542,7 +482,7 @@ class TrimBlobWriter {
     StoreU16(body + 2, 0);
     for (uint32_t i = 0; i < kTrimBlobFilterParamCount; ++i) {
       const float v = p.*(kTrimBlobFilterParamMembers<float>[i]);
-      if (!TrimBlobParamValueOk(kTrimBlobFilterParamRules[i], v)) return Fail();
+      if (!TrimBlobFilterParamValueOk(static_cast<uint16_t>(i), v)) return Fail();
       StoreU32(body + 4 + 4 * i, FloatToBits(v));
     }
     return AddSection(kTrimBlobFilterParameters, body, sizeof(body));

@@ -27,9 +27,22 @@ struct FilterParamInfo {
   const char* name;
   const char* unit;  // canonical (SI, radians)
   double OrientationFilterParams<double>::*member;
+  const OrientationFilterParamSpec* spec;  // the row of the parameter table (range, default, ...)
 };
-// Every parameter with its unit, in a stable order.
+// Every parameter with its unit, in blob id order (the rows of the parameter table,
+// estimators/orientation_filter_params.h).
 const std::vector<FilterParamInfo>& FilterParamTable();
+
+// The range check FILTER.json and the trim loader apply: InvalidInput naming `where` (for
+// example "FILTER.json: params.accel_noise"), the value and the range when `value` is not finite
+// or outside the parameter's range.
+Status CheckFilterParamValue(const FilterParamInfo& info, double value, const std::string& where);
+
+// The documentation tables, generated from the parameter table: docs/filters.md's "Parameters"
+// (name, unit, default, range, meaning) and docs/trim-format.md's parameter ids (id, name, unit,
+// range). Markdown, one row per parameter, with the header rows.
+std::string FilterParamDocTable();
+std::string FilterParamBlobIdDocTable();
 
 // Reads parameters from a FILTER.json document onto `params` (which holds the starting values,
 // normally the defaults). `name` stands for the file in messages.

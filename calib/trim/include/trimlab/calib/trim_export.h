@@ -36,9 +36,18 @@ Status TrimToBlob(const nlohmann::json& trim, const std::string& name, std::stri
                   std::vector<std::string>* notes,
                   const std::vector<BlobExtraSection>& extra = {});
 
+// The name `trimlab export --format c-header` gives the header's struct unless told otherwise.
+inline constexpr const char* kDefaultCHeaderSymbol = "trimlab_device_trim";
+
+// Whether `symbol` can name the header's struct in C99 to C23 and C++17/20: a C identifier of at
+// most 63 characters, no reserved word or alternative token (int, class, and), no name reserved
+// to the implementation (leading _, double _), no common standard macro (NULL, errno, assert),
+// not main, and none of the header's own types (trimlab_trim, ...) or macros (TRIMLAB_...).
+Status CheckCHeaderSymbol(const std::string& symbol);
+
 // A C header (C99 and C++) defining `symbol` as a static const trimlab_trim with the trims and
 // the orientation-filter parameters (present = 0 and zeros when the trim has none).
-// `symbol` must be a C identifier.
+// `symbol` must pass CheckCHeaderSymbol.
 Status TrimToCHeader(const nlohmann::json& trim, const std::string& name, const std::string& symbol,
                      std::string* header, std::vector<std::string>* notes);
 

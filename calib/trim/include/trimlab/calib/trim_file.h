@@ -99,6 +99,15 @@ Status MergeTrimIdentity(const TrimIdentity& identity, bool replace, const std::
 Status CheckTrimWriteIdentity(const std::string& path, const std::string& what,
                               const TrimSectionInfo& info, std::vector<std::string>* notes);
 
+// The identity check before replacing the whole file at `path` with a new trim for `identity`
+// (an empty device_id: the new trim is "unidentified"), as `convert --from` does: an existing
+// valid trim of a named device is replaced only by a trim of the same device (and serial, where
+// both have one); anything else is an InvalidInput naming the file and both identities, unless
+// `replace` (then a note says whose file was replaced). A missing file, an unidentified trim and
+// a file that is no valid trim pass.
+Status CheckTrimReplaceIdentity(const std::string& path, const TrimIdentity& identity,
+                                bool replace, std::vector<std::string>* notes);
+
 // Reads and validates a trim file: every check of ValidateTrim, plus JSON syntax (with line and
 // column) and duplicate keys.
 Status LoadTrimFile(const std::string& path, nlohmann::json* trim);
