@@ -82,7 +82,7 @@ TEST(TrimFilter, SectionValidatesLikeFilterJson) {
   };
   rejected([](json& f) { f["params"]["gyro_nosie_density"] = 1.0; }, "unknown parameter");
   rejected([](json& f) { f["params"]["mag_noise"]["unit"] = "G"; }, "unit must be \"uT\"");
-  rejected([](json& f) { f["params"]["accel_noise"]["value"] = 0.0; }, "accel_noise must be > 0");
+  rejected([](json& f) { f["params"]["accel_noise"]["value"] = 0.0; }, "accel_noise: value 0 is outside its range [1e-06, 100] m/s^2");
   rejected([](json& f) { f["version"] = 2; }, "version");
   rejected([](json& f) { f.erase("provenance"); }, "missing field 'provenance'");
   rejected([](json& f) { f["provenance"].erase("source"); }, "missing field 'source'");
