@@ -48,6 +48,7 @@ const FlagText kFlagTexts[] = {
     {"mag", "force", kTrimForce},
     {"imu", "force", kTrimForce},
     {"align", "force", "write ALIGN.json even when it fails the quality checks (exit code stays 1)"},
+    {"convert", "force", "with --from: replace a trim file of another (or of a named) device"},
     {"mag", "output", kTrimOutput},
     {"imu", "output", kTrimOutput},
     {"align", "output", "ALIGN.json to write (written atomically: temporary file, then rename)"},
