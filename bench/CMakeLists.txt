@@ -52,4 +52,9 @@ if(TRIMLAB_BUILD_TESTS)
   set(D ${TRIMLAB_DATASETS_DIR})
   trimlab_accuracy_test(NAME filter_consistency PROGRAM bench_filter_consistency ARGS --runs 200)
   trimlab_accuracy_test(NAME broad_filters PROGRAM bench_broad_eval DATA broad ARGS ${D}/broad)
+  # Allan variance: a reduced simulated run (one 2 h log at 100 Hz), and a real 7.5 min static log.
+  trimlab_accuracy_test(NAME allan PROGRAM bench_allan_accuracy ARGS --cases 2@100)
+  trimlab_accuracy_test(NAME allan_mpu6050 PROGRAM bench_allan_accuracy DATA imucalibration_mpu6050
+                        ARGS --gyro_lsb_per_dps 131 --accel_lsb_per_g 16384
+                             ${D}/imucalibration_mpu6050/mpu6050_static_7min.csv)
 endif()

@@ -49,7 +49,7 @@ target_include_directories(trimlab_report PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/re
 target_link_libraries(trimlab_report PUBLIC trimlab::datasets PRIVATE nlohmann_json::nlohmann_json)
 
 # ---- trimlab::calib: one folder per pipeline ----------------------------------------------------
-set(TRIMLAB_PIPELINES mag imu align filter)
+set(TRIMLAB_PIPELINES mag imu align filter tune)
 set(TRIMLAB_CALIB_SOURCES)
 foreach(p ${TRIMLAB_PIPELINES})
   trimlab_glob(sources ${p}/*.cc)
