@@ -2,7 +2,7 @@
 //
 // Simulated static gyroscope logs (three axes, independent seeds): white noise N, a bias
 // instability B made of first-order Gauss-Markov processes one per decade of correlation time
-// (0.1 s to a tenth of the log: the flicker-like plateau of a bias instability), and a rate random
+// (1 s to a tenth of the log, at most 1000 s: the flicker-like plateau of a bias instability), and a rate random
 // walk K. Truth for N and K are the generator's figures; for B the level of the Gauss-Markov sum's
 // own Allan variance at its highest, read as (2 ln 2 / pi) B^2. Goals (exit 1 when one fails):
 //   - N and K inside their 95 % bands (2 sigma of the fit) on every axis;
@@ -17,6 +17,7 @@
 // fails when its white-noise terms are not determined within 10 %.
 #include <gflags/gflags.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -37,9 +38,11 @@ namespace {
 
 using trimlab::calib::AllanTerm;
 constexpr double kPi = 3.14159265358979323846;
-constexpr double kN = 1e-5;    // rad/s/sqrt(Hz)
+// A good MEMS gyroscope (0.003 deg/s/sqrt(Hz), 4 deg/h, 20 deg/h/sqrt(h)): the white noise
+// meets the bias plateau near 14 s and the walk near 200 s.
+constexpr double kN = 5e-5;    // rad/s/sqrt(Hz)
 constexpr double kB = 2e-5;    // rad/s: the Gauss-Markov sum is scaled to this
-constexpr double kK = 2e-6;    // rad/s^2/sqrt(Hz)
+constexpr double kK = 1.6e-6;  // rad/s^2/sqrt(Hz)
 
 double GaussMarkovAvar(double sigma, double tc, double tau) {
   const double x = tau / tc;
@@ -50,7 +53,7 @@ double GaussMarkovAvar(double sigma, double tc, double tau) {
 // Correlation times one per decade from 0.1 s to a tenth of the log, and the common sigma that
 // puts the peak of their summed Allan variance at (2 ln 2 / pi) kB^2.
 void BiasModel(double duration_s, std::vector<double>* tc, double* sigma) {
-  for (double t = 0.1; t <= duration_s / 10; t *= 10) tc->push_back(t);
+  for (double t = 1; t <= std::min(1000.0, duration_s / 10); t *= 10) tc->push_back(t);
   double peak = 0;
   for (double tau = 0.01; tau < duration_s; tau *= 1.02) {
     double v = 0;

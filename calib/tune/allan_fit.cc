@@ -2,6 +2,9 @@
 // Ceres, with the confidence band from the dominant term's EDF (docs/allan.md).
 #include <ceres/ceres.h>
 
+#include <Eigen/Core>
+#include <Eigen/SVD>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -19,6 +22,12 @@ using Active = std::array<bool, kAllanTerms>;
 constexpr int kSlope[kAllanTerms] = {-2, -1, 0, 1, 2};
 // A term "carries" a tau where it holds at least this share of the fitted variance.
 constexpr double kSupportShare = 0.25;
+// A term is reported when its coefficient exceeds 3 standard deviations.
+constexpr double kMaxRelativeSigma = 1.0 / 3.0;
+// Allan variances within about two octaves of each other share most of their information (at
+// long taus the same few slow excursions of the log drive all of them): the fit counts the taus
+// of two octaves as one independent point by widening each sigma by sqrt(2 * taus per octave).
+constexpr double kCorrelatedOctaves = 2.0;
 
 // The model's basis: AVAR(tau) = sum_j c_j^2 * Basis(j, tau).
 double Basis(int j, double tau) { return AllanTermVariance(AllanTerm(j), 1.0, tau); }
@@ -32,17 +41,18 @@ struct LogAvarResidual {
     for (int j = 0; j < kAllanTerms; ++j) basis[j] = Basis(j, tau);
   }
   template <typename T>
-  bool operator()(const T* p, T* residual) const {
+  bool operator()(const T* q, const T* n, const T* b, const T* k, const T* r, T* residual) const {
+    const T* p[kAllanTerms] = {q, n, b, k, r};
     T model(0.0);
     for (int j = 0; j < kAllanTerms; ++j) {
-      if (active[j]) model += exp(p[j]) * basis[j];
+      if (active[j]) model += exp(p[j][0]) * basis[j];
     }
     residual[0] = (log(model) - ln_avar) / sigma_ln;
     return true;
   }
   static ceres::CostFunction* Create(double tau, double ln_avar, double sigma_ln,
                                      const Active& active) {
-    return new ceres::AutoDiffCostFunction<LogAvarResidual, 1, kAllanTerms>(
+    return new ceres::AutoDiffCostFunction<LogAvarResidual, 1, 1, 1, 1, 1, 1>(
         new LogAvarResidual(tau, ln_avar, sigma_ln, active));
   }
   const double ln_avar;
@@ -59,32 +69,62 @@ struct FitState {
   bool covariance_ok = false;
 };
 
-// Each active term starts at a third of the largest coefficient the curve allows (the term alone
-// never above the data).
-void InitialGuess(const AllanCurve& c, FitState* s) {
-  for (int j = 0; j < kAllanTerms; ++j) {
-    double bound = std::numeric_limits<double>::infinity();
-    for (size_t i = 0; i < c.tau_s.size(); ++i) {
-      bound = std::min(bound, c.adev[i] * c.adev[i] / Basis(j, c.tau_s[i]));
-    }
-    s->p[j] = std::log(bound / 3.0);
+// The largest c_j^2 the curve allows: the term alone nowhere above the measured variance.
+double CoefficientBound(const AllanCurve& c, int j) {
+  double bound = std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < c.tau_s.size(); ++i) {
+    bound = std::min(bound, c.adev[i] * c.adev[i] / Basis(j, c.tau_s[i]));
   }
+  return bound;
+}
+
+// Each term starts at a third of that bound.
+void InitialGuess(const AllanCurve& c, FitState* s) {
+  for (int j = 0; j < kAllanTerms; ++j) s->p[j] = std::log(CoefficientBound(c, j) / 3.0);
+}
+
+// Whether the active terms are jointly determined: the reciprocal condition number of J^T J,
+// with the residual's Jacobian dr_i/dp_j = share_ij / sigma_i, well above round-off.
+bool WellPosed(const AllanCurve& c, const std::vector<double>& sigma_ln, const FitState& s) {
+  std::vector<int> idx;
+  for (int j = 0; j < kAllanTerms; ++j) {
+    if (s.active[j]) idx.push_back(j);
+  }
+  Eigen::MatrixXd jac(c.tau_s.size(), idx.size());
+  for (size_t i = 0; i < c.tau_s.size(); ++i) {
+    double total = 0;
+    for (int j : idx) total += std::exp(s.p[j]) * Basis(j, c.tau_s[i]);
+    for (size_t k = 0; k < idx.size(); ++k) {
+      jac(i, k) = std::exp(s.p[idx[k]]) * Basis(idx[k], c.tau_s[i]) / total / sigma_ln[i];
+    }
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(jac);
+  const auto& sv = svd.singularValues();
+  return sv.size() > 0 && sv(sv.size() - 1) > 1e-6 * sv(0);
 }
 
 // Solves for the active terms and their covariance. `sigma_ln` is the weight of each tau.
 void Solve(const AllanCurve& c, const std::vector<double>& sigma_ln, FitState* s) {
   ceres::Problem problem;
+  double* p = s->p.data();
   for (size_t i = 0; i < c.tau_s.size(); ++i) {
     problem.AddResidualBlock(LogAvarResidual::Create(c.tau_s[i], 2 * std::log(c.adev[i]),
                                                      sigma_ln[i], s->active),
-                             nullptr, s->p.data());
+                             nullptr, p, p + 1, p + 2, p + 3, p + 4);
   }
-  std::vector<int> fixed;
+  // Each ln c_j^2 stays where the term is between 1e-8 and 100 times the measured variance at
+  // every tau: a term the data do not want sinks to the floor (and is dropped), none runs off.
+  int fixed = 0;
   for (int j = 0; j < kAllanTerms; ++j) {
-    if (!s->active[j]) fixed.push_back(j);
-  }
-  if (!fixed.empty()) {
-    problem.SetManifold(s->p.data(), new ceres::SubsetManifold(kAllanTerms, fixed));
+    if (!s->active[j]) {
+      problem.SetParameterBlockConstant(p + j);
+      ++fixed;
+      continue;
+    }
+    const double bound = std::log(CoefficientBound(c, j));
+    s->p[j] = std::clamp(s->p[j], bound - std::log(1e8), bound + std::log(100.0));
+    problem.SetParameterLowerBound(p + j, 0, bound - std::log(1e8));
+    problem.SetParameterUpperBound(p + j, 0, bound + std::log(100.0));
   }
   ceres::Solver::Options options;
   options.linear_solver_type = ceres::DENSE_QR;
@@ -98,21 +138,27 @@ void Solve(const AllanCurve& c, const std::vector<double>& sigma_ln, FitState* s
   const double points = double(c.tau_s.size());
   s->rms = std::sqrt(2 * summary.final_cost / points);
 
+  s->sigma_p.fill(std::numeric_limits<double>::infinity());
+  s->covariance_ok = false;
+  const int free = int(points) - (kAllanTerms - fixed);
+  if (!WellPosed(c, sigma_ln, *s)) return;  // Ceres would refuse (and log) a singular one
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
-  co.null_space_rank = 0;
   ceres::Covariance covariance(co);
-  std::vector<std::pair<const double*, const double*>> blocks = {{s->p.data(), s->p.data()}};
-  double cov[kAllanTerms * kAllanTerms];
-  s->covariance_ok = covariance.Compute(blocks, &problem) &&
-                     covariance.GetCovarianceBlock(s->p.data(), s->p.data(), cov);
+  std::vector<std::pair<const double*, const double*>> blocks;
+  for (int j = 0; j < kAllanTerms; ++j) {
+    if (s->active[j]) blocks.push_back({p + j, p + j});
+  }
+  s->covariance_ok = covariance.Compute(blocks, &problem);
+  double cov[kAllanTerms] = {0, 0, 0, 0, 0};
+  for (int j = 0; j < kAllanTerms && s->covariance_ok; ++j) {
+    if (s->active[j]) s->covariance_ok = covariance.GetCovarianceBlock(p + j, p + j, &cov[j]);
+  }
+  if (!s->covariance_ok) return;
   // Beyond the weights' own spread, a misfit widens the uncertainty (never narrows it).
-  const int free = int(points) - int(kAllanTerms - fixed.size());
   const double inflate = free > 0 ? std::max(1.0, 2 * summary.final_cost / free) : 1.0;
   for (int j = 0; j < kAllanTerms; ++j) {
-    const double v = s->covariance_ok ? cov[j * kAllanTerms + j] * inflate : 0;
-    s->sigma_p[j] = s->active[j] && s->covariance_ok ? std::sqrt(std::max(v, 0.0))
-                                                     : std::numeric_limits<double>::infinity();
+    if (s->active[j]) s->sigma_p[j] = std::sqrt(std::max(cov[j] * inflate, 0.0));
   }
 }
 
@@ -142,19 +188,27 @@ void FitSupported(const AllanCurve& c, const std::vector<double>& sigma_ln,
     Solve(c, sigma_ln, s);
     int drop = -1;
     double worst = 0;
+    int fewest = 2;  // the term carrying the fewest taus goes first, if it carries fewer than 2
     for (int j = 0; j < kAllanTerms; ++j) {
+      const int count = s->active[j] ? SupportCount(c, *s, j) : 2;
+      if (count < fewest) fewest = count, drop = j;
+    }
+    if (drop >= 0) (*reasons)[drop] = "dominates no tau range of this log";
+    for (int j = 0; j < kAllanTerms && drop < 0 && !s->covariance_ok; ++j) {
+      // Not jointly determined: drop the term with the fewest taus behind it.
       if (!s->active[j]) continue;
-      if (SupportCount(c, *s, j) < 2) {
-        drop = j;
-        (*reasons)[j] = "dominates no tau range of this log";
-        break;
-      }
-      const double rel = s->sigma_p[j] / 2;
-      if (rel > 1 && rel > worst) {
-        worst = rel;
-        drop = j;
-        (*reasons)[j] = "its uncertainty exceeds its value";
-      }
+      const double weakness = 1.0 / SupportCount(c, *s, j);
+      if (weakness > worst) worst = weakness, drop = j;
+    }
+    if (drop >= 0 && !s->covariance_ok && (*reasons)[drop].empty()) {
+      (*reasons)[drop] = "not separable from the other terms on this log";
+    }
+    for (int j = 0; j < kAllanTerms && drop < 0; ++j) {
+      const double rel = s->active[j] ? s->sigma_p[j] / 2 : 0;
+      if (rel > kMaxRelativeSigma && rel > worst) worst = rel, drop = j;
+    }
+    if (drop >= 0 && (*reasons)[drop].empty()) {
+      (*reasons)[drop] = "not distinguishable from zero at 3 sigma";
     }
     if (drop < 0) return;
     s->active[drop] = false;
@@ -197,7 +251,6 @@ Status FitAllanTerms(const AllanOptions& options, AllanAxis* axis) {
     }
   }
   // Pass 1 weighs every tau as white noise; pass 2 with the EDF of the term found dominant there.
-  // Neighbouring taus share most of their data: each octave is weighted as one independent point.
   FitState s;
   std::array<std::string, kAllanTerms> reasons;
   std::vector<double> sigma_ln;
@@ -206,12 +259,12 @@ Status FitAllanTerms(const AllanOptions& options, AllanAxis* axis) {
   s.p[int(AllanTerm::kWhiteNoise)] = 0;
   for (int pass = 0; pass < 2; ++pass) {
     SetBand(s, options.confidence, &c, &sigma_ln);
-    for (double& w : sigma_ln) w *= std::sqrt(double(options.taus_per_octave));
+    for (double& w : sigma_ln) w *= std::sqrt(kCorrelatedOctaves * options.taus_per_octave);
     reasons.fill("");
     FitSupported(c, sigma_ln, &reasons, &s);
   }
   SetBand(s, options.confidence, &c, &sigma_ln);
-  axis->fit_rms_sigma = s.rms * std::sqrt(double(options.taus_per_octave));
+  axis->fit_rms_sigma = s.rms * std::sqrt(kCorrelatedOctaves * options.taus_per_octave);
   for (int j = 0; j < kAllanTerms; ++j) {
     AllanTermFit& t = axis->terms[j];
     t = AllanTermFit();

@@ -77,6 +77,34 @@ TEST(AllanCliTest, RecoversTheNoiseDensitiesAndWritesBothFiles) {
   EXPECT_NE(html.find("not supported by this log"), std::string::npos);
 }
 
+TEST(AllanCliTest, SimulatedStaticLogGivesTheSimulatorsNoise) {
+  const std::string cap = TempPath("sim.csv"), truth = TempPath("truth.json");
+  const std::string out = TempPath("sim_noise.json");
+  ASSERT_EQ(RunCli("simulate --scenario static-long --seed 5 --output '" + cap + "' --truth '" +
+                   truth + "'").exit_code, 0);
+  const CliResult r = RunCli("allan --input '" + cap + "' --output '" + out + "'");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  const nlohmann::json t = nlohmann::json::parse(ReadText(truth));
+  const nlohmann::json doc = nlohmann::json::parse(ReadText(out));
+  for (const char* s : {"gyroscope", "accelerometer"}) {
+    const nlohmann::json& sensor = t["sensors"][s];
+    for (int k = 0; k < 3; ++k) {
+      const auto& n = doc[s]["noise_density"];
+      const double n_true = sensor["noise_density"].is_array() ? sensor["noise_density"][k].get<double>()
+                                                               : sensor["noise_density"].get<double>();
+      EXPECT_LT(std::fabs(n["value"][k].get<double>() - n_true), 3 * n["sigma"][k].get<double>())
+          << s << k << " N " << n["value"][k] << " truth " << n_true;
+      const auto& w = doc[s]["random_walk"];
+      if (!w["supported"][k].get<bool>()) continue;  // a 10 min log may not show the walk
+      const double k_true = sensor["bias_random_walk"].is_array()
+                                ? sensor["bias_random_walk"][k].get<double>()
+                                : sensor["bias_random_walk"].get<double>();
+      EXPECT_LT(std::fabs(w["value"][k].get<double>() - k_true), 3 * w["sigma"][k].get<double>())
+          << s << k << " K " << w["value"][k] << " truth " << k_true;
+    }
+  }
+}
+
 TEST(AllanCliTest, ConvertsCountsWithTheSensitivities) {
   // 131 counts per deg/s and 16384 counts per g, as an MPU-6050 at its finest ranges.
   const double gyro_count = 3.14159265358979323846 / 180.0 / 131.0, accel_count = 9.80665 / 16384;
