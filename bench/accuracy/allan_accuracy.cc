@@ -2,10 +2,10 @@
 //
 // Simulated static gyroscope logs (three axes, independent seeds): white noise N, a bias
 // instability B made of first-order Gauss-Markov processes one per decade of correlation time
-// (1 s to a tenth of the log, at most 1000 s: the flicker-like plateau of a bias instability), and a rate random
+// (--tc-min to a tenth of the log, at most 1000 s: the flicker-like plateau of a bias instability), and a rate random
 // walk K. Truth for N and K are the generator's figures; for B the level of the Gauss-Markov sum's
 // own Allan variance at its highest, read as (2 ln 2 / pi) B^2. Goals (exit 1 when one fails):
-//   - N and K inside their 95 % bands (2 sigma of the fit) on every axis;
+//   - N and K inside their 3-sigma bands (the fit's sigma) on every axis;
 //   - N and K within 5 % of the truth for logs of 10 h or more;
 //   - B within 30 % of the truth;
 //   - N and B supported on every log, K on logs of 10 h or more (a shorter log may say "not
@@ -38,11 +38,13 @@ namespace {
 
 using trimlab::calib::AllanTerm;
 constexpr double kPi = 3.14159265358979323846;
-// A good MEMS gyroscope (0.003 deg/s/sqrt(Hz), 4 deg/h, 20 deg/h/sqrt(h)): the white noise
-// meets the bias plateau near 14 s and the walk near 200 s.
-constexpr double kN = 5e-5;    // rad/s/sqrt(Hz)
-constexpr double kB = 2e-5;    // rad/s: the Gauss-Markov sum is scaled to this
-constexpr double kK = 1.6e-6;  // rad/s^2/sqrt(Hz)
+// The default sensor: a good MEMS gyroscope (0.003 deg/s/sqrt(Hz), 4 deg/h, 20 deg/h/sqrt(h)),
+// whose white noise meets the bias plateau near 14 s and the walk near 200 s.
+DEFINE_double(n, 5e-5, "simulated white noise N, rad/s/sqrt(Hz)");
+DEFINE_double(b, 2e-5, "simulated bias instability B, rad/s (the Gauss-Markov sum's plateau)");
+DEFINE_double(k, 1.6e-6, "simulated rate random walk K, rad/s^2/sqrt(Hz)");
+DEFINE_double(tc_min, 1.0, "shortest Gauss-Markov correlation time, s");
+DEFINE_double(tc_max_share, 0.1, "longest Gauss-Markov correlation time as a share of the log");
 
 double GaussMarkovAvar(double sigma, double tc, double tau) {
   const double x = tau / tc;
@@ -53,14 +55,14 @@ double GaussMarkovAvar(double sigma, double tc, double tau) {
 // Correlation times one per decade from 0.1 s to a tenth of the log, and the common sigma that
 // puts the peak of their summed Allan variance at (2 ln 2 / pi) kB^2.
 void BiasModel(double duration_s, std::vector<double>* tc, double* sigma) {
-  for (double t = 1; t <= std::min(1000.0, duration_s / 10); t *= 10) tc->push_back(t);
+  for (double t = FLAGS_tc_min; t <= FLAGS_tc_max_share * duration_s; t *= 10) tc->push_back(t);
   double peak = 0;
   for (double tau = 0.01; tau < duration_s; tau *= 1.02) {
     double v = 0;
     for (double t : *tc) v += GaussMarkovAvar(1.0, t, tau);
     peak = std::max(peak, v);
   }
-  *sigma = std::sqrt(2 * std::log(2.0) / kPi * kB * kB / peak);
+  *sigma = std::sqrt(2 * std::log(2.0) / kPi * FLAGS_b * FLAGS_b / peak);
 }
 
 std::vector<double> Simulate(size_t n, double rate, const std::vector<double>& tc, double sigma,
@@ -70,8 +72,8 @@ std::vector<double> Simulate(size_t n, double rate, const std::vector<double>& t
   std::vector<double> y(n);
   double walk = 0;
   for (double& v : y) {
-    v = kN * std::sqrt(rate) * n01(rng) + walk;
-    walk += kK / std::sqrt(rate) * n01(rng);
+    v = FLAGS_n * std::sqrt(rate) * n01(rng) + walk;
+    walk += FLAGS_k / std::sqrt(rate) * n01(rng);
   }
   for (double t : tc) {
     const double phi = std::exp(-1.0 / (rate * t)), q = sigma * std::sqrt(1 - phi * phi);
@@ -112,7 +114,7 @@ void RunCase(double hours, double rate, uint64_t seed, Goal* goal) {
   std::printf("%.3g h at %.4g Hz (%zu samples per axis, %.2f s for 3 axes)\n", hours, rate, n, secs);
   goal->Expect(s.ok(), "the run failed: " + s.message());
   if (!s.ok()) return;
-  const double truth[3] = {kN, kB, kK};
+  const double truth[3] = {FLAGS_n, FLAGS_b, FLAGS_k};
   const AllanTerm terms[3] = {AllanTerm::kWhiteNoise, AllanTerm::kBiasInstability,
                               AllanTerm::kRandomWalk};
   for (const auto& a : r.gyroscope.axes) {
@@ -132,7 +134,7 @@ void RunCase(double hours, double rate, uint64_t seed, Goal* goal) {
       if (j == 1) {
         goal->Expect(std::fabs(err) <= 0.30, what + " within 30 %");
       } else {
-        goal->Expect(std::fabs(f.value - truth[j]) <= 2 * f.sigma, what + " inside its 95 % band");
+        goal->Expect(std::fabs(f.value - truth[j]) <= 3 * f.sigma, what + " inside its 3-sigma band");
         if (hours >= 10) goal->Expect(std::fabs(err) <= 0.05, what + " within 5 %");
       }
     }

@@ -41,6 +41,40 @@ std::string PerSecond(const std::string& u) {
   return u + "/s";
 }
 
+// The fully overlapping sums of squared second differences s[k+2m] - 2 s[k+m] + s[k] for every
+// m below `below`, in one sweep over the log in cache-sized blocks (all these m read the same
+// few kilobytes, so the log streams through memory once instead of once per m).
+void SmallClusterSums(const std::vector<double>& s, const std::vector<int>& cluster, int below,
+                      std::vector<double>* sums, std::vector<size_t>* counts) {
+  constexpr size_t kBlock = 4096;
+  const size_t n = s.size() - 1;
+  for (size_t begin = 0; begin < n; begin += kBlock) {
+    for (size_t i = 0; i < cluster.size() && cluster[i] < below; ++i) {
+      const size_t m = size_t(cluster[i]);
+      const size_t terms = n - 2 * m + 1;
+      const size_t end = std::min(begin + kBlock, terms);
+      if (begin >= end) continue;
+      const double* a = s.data();
+      const double* b = a + m;
+      const double* c = a + 2 * m;
+      double acc[4] = {0, 0, 0, 0};
+      size_t k = begin;
+      for (; k + 4 <= end; k += 4) {
+        for (int j = 0; j < 4; ++j) {
+          const double d = c[k + j] - 2 * b[k + j] + a[k + j];
+          acc[j] += d * d;
+        }
+      }
+      for (; k < end; ++k) {
+        const double d = c[k] - 2 * b[k] + a[k];
+        acc[0] += d * d;
+      }
+      (*sums)[i] += (acc[0] + acc[1]) + (acc[2] + acc[3]);
+      (*counts)[i] += end - begin;
+    }
+  }
+}
+
 }  // namespace
 
 const char* AllanTermKey(AllanTerm term) {
@@ -100,49 +134,38 @@ Status ComputeAllanDeviation(const std::vector<double>& rate, double sample_peri
                                 " s needs at least " + std::to_string(2 * cluster.back() + 1));
   }
   // Phase (in units of sample periods) as the running sum of the rate minus its mean: the mean
-  // cancels in every second difference, and removing it keeps the sums small.
-  long double mean = 0;
+  // cancels in every second difference (so it need not be exact), and removing it keeps the sums
+  // small, their round-off far below the differences.
+  double mean = 0;
   for (size_t i = 0; i < n; ++i) {
     if (!std::isfinite(rate[i])) {
       return Status::InvalidInput("sample " + std::to_string(i) + " is not a finite number");
     }
     mean += rate[i];
   }
-  mean /= n;
+  mean /= double(n);
   std::vector<double> s(n + 1);
-  long double acc = 0;
   s[0] = 0;
-  for (size_t i = 0; i < n; ++i) {
-    acc += rate[i] - mean;
-    s[i + 1] = double(acc);
-  }
+  for (size_t i = 0; i < n; ++i) s[i + 1] = s[i] + (rate[i] - mean);
   *curve = AllanCurve();
   curve->sample_period_s = sample_period_s;
   curve->samples = n;
-  for (int m : cluster) {
-    const size_t terms = n - 2 * size_t(m) + 1;  // second differences s[k+2m] - 2 s[k+m] + s[k]
-    const size_t step = m < options.full_overlap_below
-                            ? 1
-                            : size_t(std::max(1, m / std::max(1, options.stride_divisor)));
-    double sum[4] = {0, 0, 0, 0};
-    size_t count = 0, k = 0;
-    const double* a = s.data();
-    const double* b = s.data() + m;
-    const double* c = s.data() + 2 * m;
-    for (; step == 1 && k + 4 <= terms; k += 4, count += 4) {
-      for (int j = 0; j < 4; ++j) {
-        const double d = c[k + j] - 2 * b[k + j] + a[k + j];
-        sum[j] += d * d;
+  std::vector<double> sums(cluster.size(), 0.0);
+  std::vector<size_t> counts(cluster.size(), 0);
+  SmallClusterSums(s, cluster, options.full_overlap_below, &sums, &counts);
+  for (size_t i = 0; i < cluster.size(); ++i) {
+    const int m = cluster[i];
+    if (m >= options.full_overlap_below) {
+      const size_t terms = n - 2 * size_t(m) + 1;
+      const size_t step = size_t(std::max(1, m / std::max(1, options.stride_divisor)));
+      for (size_t k = 0; k < terms; k += step, ++counts[i]) {
+        const double d = s[k + 2 * m] - 2 * s[k + m] + s[k];
+        sums[i] += d * d;
       }
     }
-    for (; k < terms; k += step, ++count) {
-      const double d = c[k] - 2 * b[k] + a[k];
-      sum[0] += d * d;
-    }
-    const double avar = (sum[0] + sum[1] + sum[2] + sum[3]) / (2.0 * m * m * double(count));
     curve->cluster.push_back(m);
     curve->tau_s.push_back(m * sample_period_s);
-    curve->adev.push_back(std::sqrt(avar));
+    curve->adev.push_back(std::sqrt(sums[i] / (2.0 * m * m * double(counts[i]))));
   }
   return Status::Ok();
 }

@@ -96,11 +96,16 @@ Status AnalyseSensor(const Capture& capture, char prefix, double period_s,
   for (int k = 0; k < 3; ++k) {
     AllanAxis& axis = sensor->axes[k];
     axis.column = std::string(1, prefix) + axes[k];
-    std::vector<double> rate = capture.Column(axis.column);
-    for (double& v : rate) v *= scale;
+    const std::vector<double>& column = capture.Column(axis.column);
+    std::vector<double> scaled;
+    if (scale != 1.0) {
+      scaled = column;
+      for (double& v : scaled) v *= scale;
+    }
     const std::string where = capture.source + ": column " + axis.column;
-    TRIMLAB_RETURN_IF_ERROR(
-        ComputeAllanDeviation(rate, period_s, cluster, o, &axis.curve).WithPrefix(where));
+    TRIMLAB_RETURN_IF_ERROR(ComputeAllanDeviation(scale != 1.0 ? scaled : column, period_s,
+                                                  cluster, o, &axis.curve)
+                                .WithPrefix(where));
     TRIMLAB_RETURN_IF_ERROR(FitAllanTerms(o, &axis).WithPrefix(where));
   }
   return Status::Ok();

@@ -120,7 +120,7 @@ TEST(AllanCurveTest, StridedSumsStayCloseToFullOverlap) {
   AllanOptions full, strided;
   full.full_overlap_below = 1 << 30;
   AllanCurve a, b;
-  const std::vector<int> m = AllanClusterSizes(4, 64, 20000);
+  const std::vector<int> m = AllanClusterSizes(4, 32, 20000);
   ASSERT_TRUE(ComputeAllanDeviation(y, 0.01, m, full, &a).ok());
   ASSERT_TRUE(ComputeAllanDeviation(y, 0.01, m, strided, &b).ok());
   // The strided sum differs from the full one by a small part of the estimate's own spread

@@ -54,9 +54,10 @@ struct AllanOptions {
   std::string gyro_unit;       // the rate unit after scaling; empty = the capture's column unit
   std::string accel_unit;
   double max_gap_ratio = 1.5;  // a time step longer than this many median steps is a gap
-  // Above this cluster size the sums skip along the log in steps of m / stride_divisor (the
-  // estimate stays overlapping; its variance changes by well under 1 %): O(N / step) per tau.
-  int full_overlap_below = 64;
+  // From this cluster size on, the sums skip along the log in steps of m / stride_divisor (every
+  // term is still an overlapping second difference; the estimate moves by a small part of its
+  // own uncertainty): O(N / step) per tau, a few passes over the log for the whole curve.
+  int full_overlap_below = 32;
   int stride_divisor = 16;
   // Quality gates (checks about the result):
   double max_noise_density_sigma_percent = 10;  // 1-sigma relative uncertainty of N, worst axis
