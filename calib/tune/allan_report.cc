@@ -44,7 +44,7 @@ void AddTermsTable(const AllanSensor& s, const std::string& name, Report* report
     t.rows.push_back(std::move(row));
   }
   t.caption = "A term is supported where it carries at least a quarter of the fitted variance "
-              "over two or more taus and its uncertainty is below its value.";
+              "over two or more taus and its value exceeds 3 standard deviations.";
   report->AddTable(std::move(t));
 }
 

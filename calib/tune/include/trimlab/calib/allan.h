@@ -13,7 +13,7 @@
 // R rate ramp (rate unit / s); tau in seconds.
 // Each term comes with its 1-sigma uncertainty (Ceres covariance) and the tau range where it
 // carries at least a quarter of the fitted variance; a term the log cannot support (it dominates
-// nowhere, or its uncertainty exceeds its value) is reported as not supported, never invented.
+// nowhere, or it is not above 3 standard deviations) is reported as not supported, never invented.
 //
 // The rate unit is the capture's (rad/s and m/s^2 in SI; raw counts give counts-based figures),
 // times AllanOptions::gyro_scale / accel_scale when those convert counts to SI.
