@@ -1,4 +1,4 @@
-// Magnetometer fit accuracy against the Cramer-Rao bound (issue 3): Monte Carlo over random
+// Magnetometer fit accuracy against the Cramer-Rao bound: Monte Carlo over random
 // devices (sigma = 0.3 uT, B = 25-65 uT, soft-iron eigenvalues 0.8-1.25 with det W = 1, offsets
 // +-40 uT per axis), field directions uniform over a full sphere, a hemisphere, or a sphere
 // missing a 60-degree cap (half-angle 60 degrees, a quarter of the sphere), N = 60, 300, 1000.
@@ -31,7 +31,7 @@
 namespace {
 
 using trimlab::calib::MagFit;
-using trimlab::calib::MagLoss;
+using trimlab::calib::RobustLoss;
 using trimlab::calib::MagModel;
 using trimlab::calib::MagParams;
 using trimlab::calib::MagRefineOptions;
@@ -162,7 +162,7 @@ CaseResult RunCase(int n, double missing_cap_deg, double outlier_share, int tria
     } else {
       ++res.ml.failures;
     }
-    o.loss = outlier_share > 0 ? MagLoss::kHuber : MagLoss::kNone;
+    o.loss = outlier_share > 0 ? RobustLoss::Huber() : RobustLoss::None();
     if (trimlab::calib::FitMagModel(raw, MagModel::kEllipsoid, o, &fit).ok()) {
       res.ml_plain.Add(fit.params, d.truth);
     } else {

@@ -95,7 +95,7 @@ int main(int argc, char** argv) {
   std::printf("offset [%.5g, %.5g, %.5g] %s, field strength %.5g %s\n", r.trim.offset(0),
               r.trim.offset(1), r.trim.offset(2), u.c_str(), r.field_strength, r.output_units.c_str());
   std::printf("quality gate: %s\n", r.passed() ? "passed" : "FAILED");
-  for (const auto& f : r.gate_failures) std::printf("  failed: %s\n", f.c_str());
+  for (const auto& f : r.checks.Failures()) std::printf("  failed: %s\n", f.c_str());
   for (const auto& n : r.notes) std::printf("  note: %s\n", n.c_str());
   for (const auto& w : r.warnings) std::printf("  warning: %s\n", w.c_str());
   if (argc > 2) {

@@ -1,10 +1,10 @@
-// Magnetometer fit speed (issue 3 goal: the full ML fit, robust loss included, in at most 5x the
+// Magnetometer fit speed (goal: the full ML fit, robust loss included, in at most 5x the
 // closed-form fit's time). In the same run, for N = 100, 1 000, 10 000 samples on a full sphere
 // (sigma 0.3 uT, B = 48 uT, soft iron 0.8-1.25, offsets up to 40 uT):
 //   ClosedForm  Li-Griffiths ellipsoid-specific fit (the initial guess)
-//   MlFit       closed form + Ceres ML refinement as trimlab runs it: FitMagModel with the
-//               default Cauchy loss, covariance off (one compressed residual block over all
-//               samples with the analytic Jacobian and the per-sample loss, DENSE_NORMAL_CHOLESKY,
+//   MlFit       closed form + ML refinement as trimlab runs it: FitMagModel with the default
+//               Cauchy loss, covariance off (the Levenberg-Marquardt solver of mag_solver.h over
+//               the compressed normal equations of the analytic per-sample residuals,
 //               Newton-decrement stop)
 //   PlainCeres  closed form + the plain setup: one autodiff residual block per sample with a
 //               CauchyLoss, DENSE_QR
@@ -111,7 +111,7 @@ void BM_ClosedForm(benchmark::State& state) {
 
 void BM_MlFit(benchmark::State& state) {
   trimlab::calib::MagRefineOptions o;
-  o.loss = trimlab::calib::MagLoss::kCauchy;
+  o.loss = trimlab::calib::RobustLoss::Cauchy();
   o.compute_covariance = false;
   Run(state, [&](const std::vector<Eigen::Vector3d>& pts) {
     trimlab::calib::MagFit fit;

@@ -16,7 +16,12 @@
 #include "trimlab/datasets/atomic_file.h"
 
 DEFINE_string(model, "auto", "auto | hard_iron | diagonal | ellipsoid (auto: the richest model the data support)");
-DEFINE_string(loss, "cauchy", "none | huber | cauchy: robust loss, scaled from the noise estimate");
+DEFINE_string(loss, "cauchy",
+              "none | huber | cauchy: robust loss of the magnetometer fit on the orthogonal "
+              "distances, its scale set by --loss-scale");
+DEFINE_double(loss_scale, 0.0,
+              "robust loss scale in noise sigmas, the noise estimated from the capture's own "
+              "residuals (0: 3 sigmas)");
 DEFINE_double(field_strength, 0.0,
               "local geomagnetic field strength in uT (> 0: the trim maps onto a sphere of this "
               "radius, output in uT)");
@@ -35,7 +40,9 @@ namespace {
 
 Status Options(calib::MagOptions* o) {
   TRIMLAB_RETURN_IF_ERROR(calib::ParseMagModel(FLAGS_model, &o->model));
-  TRIMLAB_RETURN_IF_ERROR(calib::ParseMagLoss(FLAGS_loss, &o->refine.loss));
+  TRIMLAB_RETURN_IF_ERROR(calib::ParseRobustLoss(FLAGS_loss, &o->refine.loss.kind));
+  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
+  o->refine.loss.scale = FLAGS_loss_scale;
   if (!(FLAGS_field_strength >= 0) || !std::isfinite(FLAGS_field_strength) ||
       FLAGS_field_strength > 1e4) {
     return Status::InvalidInput("--field-strength must be a field strength in uT (e.g. 48.5)");
@@ -91,6 +98,37 @@ void PrintResult(const calib::MagResult& r) {
   for (const auto& w : r.warnings) Info("warning: " + w);
 }
 
+// What the trim section records about this run.
+void SetProvenance(const std::string& input, const calib::MagResult& result,
+                   calib::TrimSectionInfo* info) {
+  info->provenance.pipeline = "mag";
+  info->provenance.capture = input;
+  info->provenance.model = calib::MagModelName(result.model);
+  info->provenance.options = {{"model", FLAGS_model},
+                              {"loss", FLAGS_loss},
+                              {"loss_scale", FLAGS_loss_scale},
+                              {"field_strength_ut", FLAGS_field_strength},
+                              {"joint", FLAGS_joint},
+                              {"max_fit_error_percent", FLAGS_max_fit_error},
+                              {"min_coverage", FLAGS_min_coverage},
+                              {"max_empty_cap_deg", FLAGS_max_empty_cap},
+                              {"max_direction_error_deg", FLAGS_max_direction_error},
+                              {"max_axis_ratio", FLAGS_max_axis_ratio},
+                              {"field_range_ut", {FLAGS_min_field, FLAGS_max_field}}};
+}
+
+// Checks failed without --force: the report (which shows why) is written, the trim is not.
+int WriteReportOnly(const std::string& html, const Status& quality) {
+  if (!FLAGS_report.empty()) {
+    const Status s = WriteFileAtomically(FLAGS_report, html);
+    if (!s.ok()) return Report("mag", s);
+    Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
+  } else {
+    Info("nothing written (use --force to write the trim anyway)");
+  }
+  return Report("mag", quality);
+}
+
 int RunMag(const std::vector<std::string>& positional) {
   std::string input;
   if (const Status a = InputFromArgs(FLAGS_input, positional, &input); !a.ok()) {
@@ -115,42 +153,16 @@ int RunMag(const std::vector<std::string>& positional) {
   if (!s.ok()) return Report("mag", s);
   PrintResult(result);
 
-  const Status quality = calib::MagQualityStatus(result);
+  const Status quality = calib::GateStatus(result, "the magnetometer calibration");
   // Render the report before writing anything, so a failure cannot leave half the outputs.
   std::string html;
   if (!FLAGS_report.empty()) html = calib::BuildMagReport(capture, result).ToHtml();
-  if (!quality.ok() && !FLAGS_force) {
-    // The report shows why the checks failed; the trim is written only with --force.
-    if (!FLAGS_report.empty()) {
-      s = WriteFileAtomically(FLAGS_report, html);
-      if (!s.ok()) return Report("mag", s);
-      Info("wrote " + FLAGS_report + "; no trim written (use --force to write it anyway)");
-    } else {
-      Info("nothing written (use --force to write the trim anyway)");
-    }
-    return Report("mag", quality);
-  }
-
-  info.provenance.pipeline = "mag";
-  info.provenance.capture = input;
-  info.provenance.model = calib::MagModelName(result.model);
-  info.provenance.options = {{"model", FLAGS_model},
-                             {"loss", FLAGS_loss},
-                             {"field_strength_ut", FLAGS_field_strength},
-                             {"joint", FLAGS_joint},
-                             {"max_fit_error_percent", FLAGS_max_fit_error},
-                             {"min_coverage", FLAGS_min_coverage},
-                             {"max_empty_cap_deg", FLAGS_max_empty_cap},
-                             {"max_direction_error_deg", FLAGS_max_direction_error},
-                             {"max_axis_ratio", FLAGS_max_axis_ratio},
-                             {"field_range_ut", {FLAGS_min_field, FLAGS_max_field}}};
+  if (!quality.ok() && !FLAGS_force) return WriteReportOnly(html, quality);
+  SetProvenance(input, result, &info);
   // The trim and the report in one all-or-nothing write.
   if (!FLAGS_report.empty()) info.companions.push_back({FLAGS_report, html});
   std::vector<std::string> notes;
-  if (s.ok()) {
-    s = calib::WriteTrimSection(FLAGS_output, "magnetometer", calib::MagTrimSection(result), info,
-                                &notes);
-  }
+  s = calib::WriteTrimSections(FLAGS_output, calib::MagTrimSections(result), info, &notes);
   if (!s.ok()) return Report("mag", s);
   for (const auto& n : notes) Info("note: " + n);
   Info("wrote " + FLAGS_output + (FLAGS_report.empty() ? "" : " and " + FLAGS_report));
@@ -167,6 +179,28 @@ TRIMLAB_REGISTER_COMMAND(
     mag, "mag", "magnetometer hard/soft-iron calibration (ellipsoid fit, ML, with uncertainties)",
     "Usage: trimlab mag --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
     "                   [--model auto|hard_iron|diagonal|ellipsoid] [--loss none|huber|cauchy]\n"
+    "                   [--loss-scale SIGMAS]\n"
+    "                   [--field-strength UT] [--report REPORT.html] [--force]\n"
+    "Fits calibrated = matrix * (raw - offset) to a capture with mx my mz rotated through many\n"
+    "orientations: closed-form ellipsoid fit, then the maximum-likelihood (orthogonal distance) fit\n"
+    "with a robust loss, the parameter covariance, sphere coverage and the predicted heading error.\n"
+    "With ax ay az and rest poses it also aligns the magnetometer to the accelerometer frame.\n"
+    "Captures that cannot support the model (planar motion, too few samples, ...) exit 2 naming the\n"
+    "missing motion; a fit failing the quality checks exits 1 and writes only the report (which\n"
+    "shows why) unless --force writes the trim too.\n"
+    "The magnetometer section is merged into TRIM.json (other sections are kept). The trim is\n"
+    "for the device named by --device-id/--serial; an existing TRIM.json of another device is\n"
+    "refused (exit 2, the file untouched) unless --force re-assigns it. Without --device-id the\n"
+    "file keeps its device, or is \"unidentified\" (a note says so).",
+    "cmd_mag.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunMag);
+
+}  // namespace
+
+TRIMLAB_REGISTER_COMMAND(
+    mag, "mag", "magnetometer hard/soft-iron calibration (ellipsoid fit, ML, with uncertainties)",
+    "Usage: trimlab mag --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
+    "                   [--model auto|hard_iron|diagonal|ellipsoid] [--loss none|huber|cauchy]\n"
+    "                   [--loss-scale SIGMAS]\n"
     "                   [--field-strength UT] [--report REPORT.html] [--force]\n"
     "Fits calibrated = matrix * (raw - offset) to a capture with mx my mz rotated through many\n"
     "orientations: closed-form ellipsoid fit, then the maximum-likelihood (orthogonal distance) fit\n"

@@ -1,5 +1,6 @@
-// The magnetometer pipeline: geometry checks, model fits and selection, coverage, units, joint
-// alignment, quality gate, trim section (docs/mag-calibration.md).
+// The magnetometer pipeline as named stages: readings (gross outliers set aside), geometry
+// checks, model fits and selection, coverage, units, joint alignment, trim and its uncertainty,
+// quality checks, trim sections (docs/mag-calibration.md).
 #include "trimlab/calib/mag_calibration.h"
 
 #include <algorithm>
@@ -11,6 +12,7 @@
 #include <Eigen/LU>
 
 #include "mag_internal.h"
+#include "trimlab/estimators/mag_model.h"
 
 namespace trimlab::calib {
 namespace {
@@ -159,28 +161,6 @@ Status ParseMagModel(const std::string& name, MagModel* model) {
                               "' (choose auto, hard_iron, diagonal or ellipsoid)");
 }
 
-const char* MagLossName(MagLoss loss) {
-  switch (loss) {
-    case MagLoss::kNone:
-      return "none";
-    case MagLoss::kHuber:
-      return "huber";
-    case MagLoss::kCauchy:
-      return "cauchy";
-  }
-  return "none";
-}
-
-Status ParseMagLoss(const std::string& name, MagLoss* loss) {
-  for (MagLoss l : {MagLoss::kNone, MagLoss::kHuber, MagLoss::kCauchy}) {
-    if (name == MagLossName(l)) {
-      *loss = l;
-      return Status::Ok();
-    }
-  }
-  return Status::InvalidInput("unknown loss '" + name + "' (choose none, huber or cauchy)");
-}
-
 // ---- geometry ----------------------------------------------------------------------------------
 
 Status CheckMagGeometry(const std::vector<Eigen::Vector3d>& raw, const MagGeometryLimits& limits,
@@ -230,20 +210,63 @@ Status CheckMagGeometry(const std::vector<Eigen::Vector3d>& raw, const MagGeomet
   return Status::Ok();
 }
 
-// ---- the pipeline ------------------------------------------------------------------------------
+// ---- the pipeline stages -------------------------------------------------------------------------
 
-Status CalibrateMagnetometer(const Capture& capture, const MagOptions& options, MagResult* result) {
-  TRIMLAB_RETURN_IF_ERROR(capture.Require({"mx", "my", "mz"}, "magnetometer calibration"));
-  const std::string source = capture.source.empty() ? "capture" : capture.source;
+namespace {
+
+// The magnetometer readings of a capture; a non-finite one is refused naming its row.
+Status ReadMagnetometer(const Capture& capture, const std::string& source,
+                        std::vector<Eigen::Vector3d>* raw) {
   const Triad mag = capture.GetTriad('m');
-  std::vector<Eigen::Vector3d> raw(mag.size());
-  for (size_t i = 0; i < mag.size(); ++i) raw[i] = mag[i];
-  for (size_t i = 0; i < raw.size(); ++i) {
-    if (!raw[i].allFinite()) {
+  raw->resize(mag.size());
+  for (size_t i = 0; i < mag.size(); ++i) {
+    (*raw)[i] = mag[i];
+    if (!(*raw)[i].allFinite()) {
       return Status::InvalidInput(source + ": magnetometer sample " + std::to_string(i + 1) +
                                   " is not finite");
     }
   }
+  return Status::Ok();
+}
+
+// Removes from *raw the readings beyond `factor` times the median distance from the
+// coordinate-wise median reading (both from an evenly strided subset of at most 4096 readings);
+// *gross (size of the capture) marks them. Returns how many were removed.
+int SetAsideGrossOutliers(double factor, std::vector<Eigen::Vector3d>* raw,
+                          std::vector<uint8_t>* gross) {
+  gross->clear();
+  const size_t n = raw->size();
+  if (!(factor > 0) || n < 3) return 0;
+  const size_t count = std::min<size_t>(n, 4096);
+  std::vector<double> a(count);
+  Eigen::Vector3d median;
+  for (int k = 0; k < 3; ++k) {
+    for (size_t i = 0; i < count; ++i) a[i] = (*raw)[i * n / count](k);
+    std::nth_element(a.begin(), a.begin() + count / 2, a.end());
+    median(k) = a[count / 2];
+  }
+  for (size_t i = 0; i < count; ++i) a[i] = ((*raw)[i * n / count] - median).norm();
+  std::nth_element(a.begin(), a.begin() + count / 2, a.end());
+  const double limit = factor * a[count / 2];
+  if (!(limit > 0)) return 0;  // mostly identical readings: the geometry check speaks
+  size_t kept = 0;
+  int removed = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const bool far = ((*raw)[i] - median).norm() > limit;
+    if (far && gross->empty()) gross->assign(n, 0);
+    if (far) {
+      (*gross)[i] = 1;
+      ++removed;
+    } else {
+      (*raw)[kept++] = (*raw)[i];
+    }
+  }
+  raw->resize(kept);
+  raw->shrink_to_fit();
+  return removed;
+}
+
+MagGeometryLimits GeometryLimits(const MagOptions& options) {
   MagGeometryLimits limits = options.geometry;
   const MagModel requested = options.model;
   limits.min_samples = requested == MagModel::kAuto
@@ -251,241 +274,307 @@ Status CalibrateMagnetometer(const Capture& capture, const MagOptions& options, 
                                        options.min_samples_ellipsoid})
                            : MinSamples(options, requested);
   limits.min_samples = std::max(limits.min_samples, MagModelParameters(requested) + 1);
-  TRIMLAB_RETURN_IF_ERROR(CheckMagGeometry(raw, limits, source));
+  return limits;
+}
 
-  MagResult out;
-  out.samples = static_cast<int>(raw.size());
-  std::vector<MagModel> order;
-  if (requested == MagModel::kAuto) {
-    order = {MagModel::kEllipsoid, MagModel::kDiagonal, MagModel::kHardIron};
-  } else {
-    order = {requested};
+// One model tried: fitted, with its covariance and predicted direction error, and supported when
+// that error is within the option's limit. *fitted tells whether a fit came out at all.
+MagCandidate TryModel(const std::vector<Eigen::Vector3d>& raw, MagModel m, const MagOptions& options,
+                      MagFit* fit, MagDirectionError* de, bool* fitted) {
+  MagCandidate cand;
+  cand.model = m;
+  *fitted = false;
+  if (static_cast<int>(raw.size()) < MinSamples(options, m)) {
+    cand.reason = "needs at least " + std::to_string(MinSamples(options, m)) + " samples";
+    return cand;
   }
   MagRefineOptions refine = options.refine;
   refine.compute_covariance = true;
-  bool chosen = false;
+  const Status s = FitMagModel(raw, m, refine, fit);
+  if (!s.ok()) {
+    cand.reason = s.message();
+    return cand;
+  }
+  *fitted = true;
+  cand.fit_error_percent = 100.0 * fit->residual_rms / fit->params.field;
+  if (!fit->has_covariance) {
+    cand.reason = fit->covariance_note;
+    return cand;
+  }
+  *de = PredictMagDirectionError(fit->params, fit->covariance);
+  cand.direction_error_deg = de->rms_deg;
+  if (!(de->rms_deg <= options.max_support_direction_error_deg)) {
+    cand.reason = "predicted direction error " + Num(de->rms_deg, 3) + " deg (1 sigma) exceeds " +
+                  Num(options.max_support_direction_error_deg, 3) + " deg";
+    return cand;
+  }
+  cand.supported = true;
+  return cand;
+}
+
+// The refusal when no model is supported: what each model said and the motion that is missing.
+Status NoModelSupported(const std::vector<Eigen::Vector3d>& raw, const MagOptions& options,
+                        const std::vector<MagCandidate>& candidates, const MagParams* any_fit,
+                        const std::string& source) {
+  std::string why;
+  for (const auto& c : candidates) {
+    if (!why.empty()) why += "; ";
+    why += std::string(MagModelName(c.model)) + ": " + c.reason;
+  }
+  const std::string hint = any_fit != nullptr
+                               ? MissingMotion(raw, *any_fit)
+                               : "rotate the device through all orientations (roll, pitch and yaw)";
+  const std::string what = options.model == MagModel::kAuto
+                               ? "supports no magnetometer model"
+                               : std::string("cannot support the ") + MagModelName(options.model) +
+                                     " model";
+  return Status::InvalidInput(source + ": the capture " + what + " (" + why + "); " + hint);
+}
+
+// The richest supported model (auto tries ellipsoid, diagonal, hard iron), into out->model,
+// out->fit, out->direction_error and out->candidates.
+Status SelectModel(const std::vector<Eigen::Vector3d>& raw, const MagOptions& options,
+                   const std::string& source, MagResult* out) {
+  std::vector<MagModel> order = {options.model};
+  if (options.model == MagModel::kAuto) {
+    order = {MagModel::kEllipsoid, MagModel::kDiagonal, MagModel::kHardIron};
+  }
   MagParams any_fit;
   bool have_any = false;
   for (MagModel m : order) {
-    MagCandidate cand;
-    cand.model = m;
-    if (out.samples < MinSamples(options, m)) {
-      cand.reason = "needs at least " + std::to_string(MinSamples(options, m)) + " samples";
-      out.candidates.push_back(cand);
-      continue;
-    }
     MagFit fit;
-    const Status s = FitMagModel(raw, m, refine, &fit);
-    if (!s.ok()) {
-      cand.reason = s.message();
-      out.candidates.push_back(cand);
-      continue;
-    }
-    if (!have_any) {
+    MagDirectionError de;
+    bool fitted = false;
+    out->candidates.push_back(TryModel(raw, m, options, &fit, &de, &fitted));
+    if (fitted && !have_any) {
       any_fit = fit.params;
       have_any = true;
     }
-    cand.fit_error_percent = 100.0 * fit.residual_rms / fit.params.field;
-    if (!fit.has_covariance) {
-      cand.reason = fit.covariance_note;
-      out.candidates.push_back(cand);
-      continue;
+    if (!out->candidates.back().supported) continue;
+    out->model = m;
+    out->fit = std::move(fit);
+    out->direction_error = de;
+    if (options.model == MagModel::kAuto) {
+      std::string trace = "model auto: chose " + std::string(MagModelName(m));
+      for (const auto& c : out->candidates) {
+        if (!c.supported) trace += "; " + std::string(MagModelName(c.model)) + " not supported: " + c.reason;
+      }
+      out->notes.push_back(trace);
     }
-    const MagDirectionError de = PredictMagDirectionError(fit.params, fit.covariance);
-    cand.direction_error_deg = de.rms_deg;
-    if (!(de.rms_deg <= options.max_support_direction_error_deg)) {
-      cand.reason = "predicted direction error " + Num(de.rms_deg, 3) + " deg (1 sigma) exceeds " +
-                    Num(options.max_support_direction_error_deg, 3) + " deg";
-      out.candidates.push_back(cand);
-      continue;
-    }
-    cand.supported = true;
-    out.candidates.push_back(cand);
-    out.model = m;
-    out.fit = std::move(fit);
-    out.direction_error = de;
-    chosen = true;
-    break;
+    return Status::Ok();
   }
-  if (!chosen) {
-    std::string why;
-    for (const auto& c : out.candidates) {
-      if (!why.empty()) why += "; ";
-      why += std::string(MagModelName(c.model)) + ": " + c.reason;
-    }
-    std::string hint;
-    if (have_any) {
-      hint = MissingMotion(raw, any_fit);
+  return NoModelSupported(raw, options, out->candidates, have_any ? &any_fit : nullptr, source);
+}
+
+// Puts the readings set aside as gross outliers back into the fit's per-sample vectors (as
+// rejected, with their distance at the fit), so they index the capture's rows.
+void RestoreGrossOutliers(const Capture& capture, const std::vector<uint8_t>& gross, MagFit* fit) {
+  if (gross.empty()) return;
+  const Triad mag = capture.GetTriad('m');
+  const MagParams& p = fit->params;
+  std::vector<double> residuals(gross.size());
+  std::vector<uint8_t> mask(gross.size());
+  size_t j = 0;
+  for (size_t i = 0; i < gross.size(); ++i) {
+    if (gross[i]) {
+      residuals[i] = MagEllipsoidDistance<double>(mag[i], p.offset, p.matrix, p.field);
+      mask[i] = 1;
+      ++fit->rejected;
     } else {
-      hint = "rotate the device through all orientations (roll, pitch and yaw)";
+      residuals[i] = fit->residuals[j];
+      mask[i] = fit->rejected_mask[j++];
     }
-    const std::string what = requested == MagModel::kAuto
-                                 ? "supports no magnetometer model"
-                                 : std::string("cannot support the ") + MagModelName(requested) +
-                                       " model";
-    return Status::InvalidInput(source + ": the capture " + what + " (" + why + "); " + hint);
   }
-  if (requested == MagModel::kAuto) {
-    std::string trace = "model auto: chose " + std::string(MagModelName(out.model));
-    for (const auto& c : out.candidates) {
-      if (!c.supported) trace += "; " + std::string(MagModelName(c.model)) + " not supported: " + c.reason;
-    }
-    out.notes.push_back(trace);
-  }
+  fit->residuals = std::move(residuals);
+  fit->rejected_mask = std::move(mask);
+}
 
-  const MagFit& fit = out.fit;
-  const MagParams& p = fit.params;
-  out.rejected = fit.rejected;
-  out.residual_rms = fit.residual_rms;
-  out.fit_error_percent = 100.0 * fit.residual_rms / p.field;
-  if (out.rejected > 0) {
-    out.notes.push_back(std::to_string(out.rejected) + " of " + std::to_string(out.samples) +
-                        " samples rejected by the " + MagLossName(options.refine.loss) +
-                        " loss as disturbances (residual beyond " +
-                        Num(options.refine.reject_sigmas, 2) + " noise sigmas)");
-  }
-
-  // Coverage of calibrated directions (inliers).
+// Coverage of the calibrated directions of the inliers.
+MagCoverage InlierCoverage(const std::vector<Eigen::Vector3d>& raw, const MagFit& fit,
+                           const std::vector<uint8_t>& gross) {
   std::vector<Eigen::Vector3d> dirs;
   dirs.reserve(raw.size());
-  for (size_t i = 0; i < raw.size(); ++i) {
-    if (fit.rejected_mask[i]) continue;
+  const MagParams& p = fit.params;
+  size_t row = 0;  // the capture row of raw[i]
+  for (size_t i = 0; i < raw.size(); ++i, ++row) {
+    while (!gross.empty() && gross[row]) ++row;
+    if (fit.rejected_mask[row]) continue;
     const Eigen::Vector3d c = p.matrix * (raw[i] - p.offset);
     if (c.squaredNorm() > 0) dirs.push_back(c.normalized());
   }
-  out.coverage = ComputeMagCoverage(dirs);
+  return ComputeMagCoverage(dirs);
+}
 
-  // Units and scale.
-  bool is_ut = false;
+// Input and output units and the absolute scale.
+void UnitsAndScale(const Capture& capture, const MagOptions& options, bool* is_ut, MagResult* out) {
+  const MagParams& p = out->fit.params;
   std::string units_note;
-  out.input_units = DetectUnits(capture, p.field, &is_ut, &units_note);
-  if (!units_note.empty()) out.notes.push_back(units_note);
-  out.scale = 1.0;
-  out.output_units = out.input_units;
+  out->input_units = DetectUnits(capture, p.field, is_ut, &units_note);
+  if (!units_note.empty()) out->notes.push_back(units_note);
+  out->scale = 1.0;
+  out->output_units = out->input_units;
   if (options.field_strength_ut > 0) {
-    out.scale = options.field_strength_ut / p.field;
-    out.output_units = "uT";
-    out.notes.push_back("absolute scale: calibrated readings have the given field strength " +
-                        Num(options.field_strength_ut, 5) + " uT (fitted radius " + Num(p.field, 5) +
-                        " " + out.input_units + ")");
+    out->scale = options.field_strength_ut / p.field;
+    out->output_units = "uT";
+    out->notes.push_back("absolute scale: calibrated readings have the given field strength " +
+                         Num(options.field_strength_ut, 5) + " uT (fitted radius " +
+                         Num(p.field, 5) + " " + out->input_units + ")");
   }
-  out.field_strength = options.field_strength_ut > 0 ? options.field_strength_ut : p.field;
+  out->field_strength = options.field_strength_ut > 0 ? options.field_strength_ut : p.field;
+}
 
-  // Joint alignment.
+// The trim (matrix = s R W, offset = V) and its 1-sigma values: offset directly; matrix
+// M = s R W with s = F / B when a field strength F is given (dM = s R dW - (s / B) R W dB), else
+// s = 1.
+void TrimAndSigmas(const MagOptions& options, const Eigen::Matrix3d& r_accel_mag, MagResult* out) {
+  const MagParams& p = out->fit.params;
+  out->trim.present = true;
+  out->trim.matrix = out->scale * r_accel_mag * p.matrix;
+  out->trim.offset = p.offset;
+  const MagCovariance& cov = out->fit.covariance;
+  for (int k = 0; k < 3; ++k) out->sigma_offset(k) = std::sqrt(std::max(0.0, cov(k, k)));
+  Eigen::Matrix<double, 9, 7> j = Eigen::Matrix<double, 9, 7>::Zero();  // vec(M) by (w6, B)
+  const int rows[6] = {0, 0, 0, 1, 1, 2};
+  const int cols[6] = {0, 1, 2, 1, 2, 2};
+  auto put = [&j](int column, const Eigen::Matrix3d& dm) {
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) j(3 * r + c, column) = dm(r, c);
+  };
+  for (int e = 0; e < 6; ++e) {
+    Eigen::Matrix3d basis = Eigen::Matrix3d::Zero();
+    basis(rows[e], cols[e]) = 1;
+    basis(cols[e], rows[e]) = 1;
+    put(e, out->scale * r_accel_mag * basis);
+  }
+  if (options.field_strength_ut > 0) put(6, -(out->scale / p.field) * r_accel_mag * p.matrix);
+  const Eigen::Matrix<double, 9, 9> cm = j * cov.block<7, 7>(3, 3) * j.transpose();
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) out->sigma_matrix(r, c) = std::sqrt(std::max(0.0, cm(3 * r + c, 3 * r + c)));
+  out->sigma_field = options.field_strength_ut > 0 ? 0.0 : std::sqrt(std::max(0.0, cov(9, 9)));
+}
+
+// Predicted heading error of a level compass: the direction error's horizontal component across
+// the field, over the horizontal field strength B cos(dip); averaged over orientations that is
+// rms_direction / (sqrt(2) cos(dip)).
+void HeadingError(const MagOptions& options, MagResult* out) {
+  out->heading_dip_deg = out->alignment.estimated ? out->alignment.dip_deg : options.assumed_dip_deg;
+  const double cos_dip = std::max(0.05, std::cos(out->heading_dip_deg / kDeg));
+  out->heading_error_deg = out->direction_error.rms_deg / (std::sqrt(2.0) * cos_dip);
+  if (!out->alignment.estimated) {
+    out->notes.push_back("predicted heading error assumes a dip angle of " +
+                         Num(out->heading_dip_deg, 3) + " deg (no accelerometer alignment)");
+  }
+}
+
+double AxisRatio(const Eigen::Matrix3d& w) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(w, Eigen::EigenvaluesOnly);
+  const Eigen::Vector3d ev = eig.eigenvalues();  // ascending
+  return ev(0) > 0 ? ev(2) / ev(0) : std::numeric_limits<double>::infinity();
+}
+
+// The quality checks (pipeline.h), in the order they are reported.
+void QualityChecks(const MagOptions& options, bool is_ut, MagResult* out) {
+  const MagQualityThresholds& g = options.gate;
+  const MagParams& p = out->fit.params;
+  Checks& checks = out->checks;
+  checks.AtLeast("converged", out->fit.converged ? 1 : 0, 1, "",
+                 "the refinement did not converge (a capture the model cannot describe)");
+  checks.AtMost("fit_error_percent", out->fit_error_percent, g.max_fit_error_percent, "%",
+                "fit error (RMS residual / field) too large: noisy or disturbed capture, or a "
+                "model too simple for it");
+  checks.AtLeast("coverage_percent", 100.0 * out->coverage.bin_share, 100.0 * g.min_bin_share, "%",
+                 "coverage of the sphere too small: rotate the device through more orientations");
+  checks.AtMost("empty_cap_deg", out->coverage.largest_empty_cap_deg, g.max_empty_cap_deg, "deg",
+                "no field direction near " + VecText(out->coverage.empty_cap_center) +
+                    ": rotate the device so that the field also points along that direction");
+  checks.AtMost("direction_error_deg", out->direction_error.rms_deg, g.max_direction_error_deg,
+                "deg", "predicted direction error (1 sigma) too large: record more orientations");
+  out->axis_ratio = AxisRatio(p.matrix);
+  checks.AtMost("axis_ratio", out->axis_ratio, g.max_axis_ratio, "",
+                "soft-iron axis ratio: no shield stretches the field that much; the capture does "
+                "not determine the ellipsoid (rotate through more orientations, away from "
+                "magnetic disturbances)");
+  const double rejected_share = static_cast<double>(out->rejected) / std::max(1, out->samples);
+  checks.AtMost("rejected_percent", 100.0 * rejected_share, 100.0 * g.max_rejected_share, "%",
+                "too many samples are disturbed (magnetic disturbances near the device)");
+  if (is_ut && options.field_strength_ut <= 0) {
+    const std::string hint =
+        "field strength outside the plausible geomagnetic range " + Num(g.min_field_ut, 3) + "-" +
+        Num(g.max_field_ut, 3) +
+        " uT (a magnetic disturbance near the device, or data not in uT: declare the unit in the "
+        "header, e.g. mx[counts])";
+    checks.AtLeast("field_strength_low_ut", p.field, g.min_field_ut, "uT", hint);
+    checks.AtMost("field_strength_high_ut", p.field, g.max_field_ut, "uT", hint);
+  }
+  if (out->coverage.largest_empty_cap_deg > 60 && checks.passed()) {
+    out->warnings.push_back("no field direction within " + Num(out->coverage.largest_empty_cap_deg, 3) +
+                            " deg of " + VecText(out->coverage.empty_cap_center) +
+                            ": the trim extrapolates there");
+  }
+}
+
+// Readings, gross outliers set aside, the geometry checks.
+Status PrepareReadings(const Capture& capture, const MagOptions& options, const std::string& source,
+                       std::vector<Eigen::Vector3d>* raw, std::vector<uint8_t>* gross,
+                       MagResult* out) {
+  TRIMLAB_RETURN_IF_ERROR(ReadMagnetometer(capture, source, raw));
+  out->samples = static_cast<int>(raw->size());
+  out->gross_outliers = SetAsideGrossOutliers(options.gross_outlier_factor, raw, gross);
+  if (out->gross_outliers > 0) {
+    out->notes.push_back(std::to_string(out->gross_outliers) + " of " +
+                         std::to_string(out->samples) +
+                         " readings set aside as gross outliers (farther than " +
+                         Num(options.gross_outlier_factor, 3) +
+                         " times the median distance from the median reading; counted as "
+                         "rejected)");
+  }
+  return CheckMagGeometry(*raw, GeometryLimits(options), source);
+}
+
+}  // namespace
+
+// ---- the pipeline ------------------------------------------------------------------------------
+
+Status CalibrateMagnetometer(const Capture& capture, const MagOptions& options, MagResult* result) {
+  TRIMLAB_RETURN_IF_ERROR(capture.Require({"mx", "my", "mz"}, "magnetometer calibration"));
+  const std::string source = capture.source.empty() ? "capture" : capture.source;
+  MagResult out;
+  std::vector<Eigen::Vector3d> raw;
+  std::vector<uint8_t> gross;  // capture rows set aside (empty: none)
+  TRIMLAB_RETURN_IF_ERROR(PrepareReadings(capture, options, source, &raw, &gross, &out));
+  TRIMLAB_RETURN_IF_ERROR(SelectModel(raw, options, source, &out));
+  RestoreGrossOutliers(capture, gross, &out.fit);
+
+  const MagParams& p = out.fit.params;
+  out.rejected = out.fit.rejected;
+  out.residual_rms = out.fit.residual_rms;
+  out.fit_error_percent = 100.0 * out.fit.residual_rms / p.field;
+  if (out.fit.rejected > out.gross_outliers) {
+    out.notes.push_back(std::to_string(out.fit.rejected - out.gross_outliers) + " of " +
+                        std::to_string(out.samples) + " samples rejected by the " +
+                        RobustLossName(options.refine.loss.kind) +
+                        " loss as disturbances (residual beyond " +
+                        Num(options.refine.reject_sigmas, 2) + " noise sigmas)");
+  }
+  out.coverage = InlierCoverage(raw, out.fit, gross);
+  raw = std::vector<Eigen::Vector3d>();  // the rest reads the capture
+  bool is_ut = false;
+  UnitsAndScale(capture, options, &is_ut, &out);
   Eigen::Matrix3d r_accel_mag = Eigen::Matrix3d::Identity();
   if (options.joint_alignment && capture.HasTriad('a')) {
-    internal::EstimateMagAccelAlignment(capture, p, fit.rejected_mask, options, &out.alignment);
+    internal::EstimateMagAccelAlignment(capture, p, out.fit.rejected_mask, options, &out.alignment);
     out.notes.push_back(out.alignment.note);
     if (out.alignment.estimated) r_accel_mag = out.alignment.q_accel_mag.toRotationMatrix();
   }
-
-  out.trim.present = true;
-  out.trim.matrix = out.scale * r_accel_mag * p.matrix;
-  out.trim.offset = p.offset;
-
-  // 1-sigma values of the trim: offset directly; matrix M = s R W with s = F / B when a field
-  // strength F is given (dM = s R dW - (s / B) R W dB), else s = 1.
-  const MagCovariance& cov = fit.covariance;
-  for (int k = 0; k < 3; ++k) out.sigma_offset(k) = std::sqrt(std::max(0.0, cov(k, k)));
-  {
-    Eigen::Matrix<double, 9, 7> j = Eigen::Matrix<double, 9, 7>::Zero();  // vec(M) by (w6, B)
-    const int rows[6] = {0, 0, 0, 1, 1, 2};
-    const int cols[6] = {0, 1, 2, 1, 2, 2};
-    for (int e = 0; e < 6; ++e) {
-      Eigen::Matrix3d basis = Eigen::Matrix3d::Zero();
-      basis(rows[e], cols[e]) = 1;
-      basis(cols[e], rows[e]) = 1;
-      const Eigen::Matrix3d dm = out.scale * r_accel_mag * basis;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) j(3 * r + c, e) = dm(r, c);
-    }
-    if (options.field_strength_ut > 0) {
-      const Eigen::Matrix3d dm = -(out.scale / p.field) * r_accel_mag * p.matrix;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) j(3 * r + c, 6) = dm(r, c);
-    }
-    const Eigen::Matrix<double, 7, 7> c7 = cov.block<7, 7>(3, 3);
-    const Eigen::Matrix<double, 9, 9> cm = j * c7 * j.transpose();
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) out.sigma_matrix(r, c) = std::sqrt(std::max(0.0, cm(3 * r + c, 3 * r + c)));
-  }
-  out.sigma_field = options.field_strength_ut > 0 ? 0.0 : std::sqrt(std::max(0.0, cov(9, 9)));
-
-  // Predicted heading error of a level compass: the direction error's horizontal component
-  // across the field, over the horizontal field strength B cos(dip); averaged over orientations
-  // that is rms_direction / (sqrt(2) cos(dip)).
-  out.heading_dip_deg = out.alignment.estimated ? out.alignment.dip_deg : options.assumed_dip_deg;
-  const double cos_dip = std::max(0.05, std::cos(out.heading_dip_deg / kDeg));
-  out.heading_error_deg = out.direction_error.rms_deg / (std::sqrt(2.0) * cos_dip);
-  if (!out.alignment.estimated) {
-    out.notes.push_back("predicted heading error assumes a dip angle of " +
-                        Num(out.heading_dip_deg, 3) + " deg (no accelerometer alignment)");
-  }
-
-  // Quality gate.
-  const MagQualityThresholds& g = options.gate;
-  if (!fit.converged) out.gate_failures.push_back("the refinement did not converge");
-  if (out.fit_error_percent > g.max_fit_error_percent) {
-    out.gate_failures.push_back("fit error " + Num(out.fit_error_percent, 3) + " % exceeds " +
-                                Num(g.max_fit_error_percent, 3) +
-                                " % (noisy or disturbed capture, or a model too simple for it)");
-  }
-  if (out.coverage.bin_share < g.min_bin_share) {
-    out.gate_failures.push_back("coverage " + Num(100.0 * out.coverage.bin_share, 3) +
-                                " % of the sphere is below " + Num(100.0 * g.min_bin_share, 3) +
-                                " %: rotate the device through more orientations");
-  }
-  if (out.coverage.largest_empty_cap_deg > g.max_empty_cap_deg) {
-    out.gate_failures.push_back("no field direction within " +
-                                Num(out.coverage.largest_empty_cap_deg, 3) + " deg of " +
-                                VecText(out.coverage.empty_cap_center) + " (limit " +
-                                Num(g.max_empty_cap_deg, 3) + " deg)");
-  }
-  if (out.direction_error.rms_deg > g.max_direction_error_deg) {
-    out.gate_failures.push_back("predicted direction error " + Num(out.direction_error.rms_deg, 3) +
-                                " deg (1 sigma) exceeds " + Num(g.max_direction_error_deg, 3) + " deg");
-  }
-  {
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> w_eig(p.matrix, Eigen::EigenvaluesOnly);
-    const Eigen::Vector3d ev = w_eig.eigenvalues();  // ascending
-    out.axis_ratio = ev(0) > 0 ? ev(2) / ev(0) : std::numeric_limits<double>::infinity();
-  }
-  if (!(out.axis_ratio <= g.max_axis_ratio)) {
-    out.gate_failures.push_back(
-        "soft-iron axis ratio " + Num(out.axis_ratio, 3) + " exceeds " + Num(g.max_axis_ratio, 3) +
-        ": no shield stretches the field that much; the capture does not determine the ellipsoid "
-        "(rotate through more orientations, away from magnetic disturbances)");
-  }
-  const double rejected_share = static_cast<double>(out.rejected) / std::max(1, out.samples);
-  if (rejected_share > g.max_rejected_share) {
-    out.gate_failures.push_back(Num(100.0 * rejected_share, 3) + " % of the samples are disturbed (limit " +
-                                Num(100.0 * g.max_rejected_share, 3) + " %)");
-  }
-  if (is_ut && options.field_strength_ut <= 0 &&
-      (p.field < g.min_field_ut || p.field > g.max_field_ut)) {
-    out.gate_failures.push_back(
-        "field strength " + Num(p.field, 4) + " uT is outside the plausible geomagnetic range " +
-        Num(g.min_field_ut, 3) + "-" + Num(g.max_field_ut, 3) +
-        " uT (a magnetic disturbance near the device, or data not in uT: declare the unit in the "
-        "header, e.g. mx[counts])");
-  }
-  if (out.coverage.largest_empty_cap_deg > 60 && out.gate_failures.empty()) {
-    out.warnings.push_back("no field direction within " + Num(out.coverage.largest_empty_cap_deg, 3) +
-                           " deg of " + VecText(out.coverage.empty_cap_center) +
-                           ": the trim extrapolates there");
-  }
+  TrimAndSigmas(options, r_accel_mag, &out);
+  HeadingError(options, &out);
+  QualityChecks(options, is_ut, &out);
   *result = std::move(out);
   return Status::Ok();
 }
 
 Status MagQualityStatus(const MagResult& result) {
-  if (result.passed()) return Status::Ok();
-  std::string msg;
-  for (const auto& f : result.gate_failures) {
-    if (!msg.empty()) msg += "; ";
-    msg += f;
-  }
-  return Status::QualityFailed(msg);
+  return GateStatus(result, "the magnetometer calibration");
 }
 
 nlohmann::json MagTrimSection(const MagResult& r) {
@@ -525,6 +614,10 @@ nlohmann::json MagTrimSection(const MagResult& r) {
   }
   j["passed"] = r.passed();
   return j;
+}
+
+nlohmann::json MagTrimSections(const MagResult& result) {
+  return nlohmann::json{{"magnetometer", MagTrimSection(result)}};
 }
 
 }  // namespace trimlab::calib

@@ -17,4 +17,12 @@ void EstimateMagAccelAlignment(const Capture& capture, const MagParams& params,
                                const std::vector<uint8_t>& rejected, const MagOptions& options,
                                MagAlignment* alignment);
 
+// The closed-form fit of `model` (not kAuto) over the samples not marked 1 in `skip` (null: all).
+Status FitMagAlgebraicMasked(const std::vector<Eigen::Vector3d>& raw,
+                             const std::vector<uint8_t>* skip, MagModel model, MagParams* params);
+
+// 1.4826 * median |r| (the noise standard deviation for Gaussian residuals, robust to outliers),
+// from an evenly strided subset of at most 512 residuals.
+double RobustSigma(const std::vector<double>& residuals);
+
 }  // namespace trimlab::calib::internal

@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#include "trimlab/calib/report_checks.h"
 #include "trimlab/estimators/mag_model.h"
 
 namespace trimlab::calib {
@@ -52,77 +53,19 @@ std::string MatrixRow(const Eigen::Matrix3d& m, const Eigen::Matrix3d& s, int r)
   return out;
 }
 
-}  // namespace
+// Raw readings split into inliers and rejected, and the calibrated readings, one vector per axis.
+struct Readings {
+  std::vector<double> raw[3], cal[3], rej_raw[3];
+};
 
-Report BuildMagReport(const Capture& capture, const MagResult& r) {
-  Report report("Magnetometer calibration");
-  report.SetSubtitle(capture.source);
-  const std::string in_u = Units(r.input_units);
-  const std::string out_u = Units(r.output_units);
-
-  report.AddSummary("result", r.passed() ? "passed the quality checks" : "FAILED the quality checks");
-  report.AddSummary("model", MagModelName(r.model));
-  report.AddSummary("samples", std::to_string(r.samples));
-  report.AddSummary("rejected (disturbances)", std::to_string(r.rejected));
-  report.AddSummary("units", in_u + (out_u != in_u ? " in, " + out_u + " out" : ""));
-  report.AddSummary("field strength", r.field_strength, out_u, 6);
-  report.AddSummary("fit error", r.fit_error_percent, "%", 4);
-  report.AddSummary("soft-iron axis ratio", r.axis_ratio, "", 4);
-  report.AddSummary("residual RMS", r.residual_rms, in_u, 4);
-  report.AddSummary("noise estimate", r.fit.noise_sigma, in_u, 4);
-  report.AddSummary("coverage", 100.0 * r.coverage.bin_share, "% of " +
-                                    std::to_string(r.coverage.bins) + " equal-area bins", 3);
-  report.AddSummary("largest empty cap", r.coverage.largest_empty_cap_deg, "deg", 3);
-  report.AddSummary("predicted direction error (1 sigma, RMS)", r.direction_error.rms_deg, "deg", 3);
-  report.AddSummary("predicted heading error (1 sigma, dip " + FormatNumber(r.heading_dip_deg, 3) +
-                        " deg)",
-                    r.heading_error_deg, "deg", 3);
-  if (r.alignment.estimated) {
-    report.AddSummary("dip angle", r.alignment.dip_deg, "deg", 4);
-    report.AddSummary("mag-accel rotation (1 sigma)", r.alignment.sigma_rotation_deg, "deg", 3);
-  }
-  report.AddSummary("solver iterations", std::to_string(r.fit.iterations));
-  for (const auto& f : r.gate_failures) report.AddWarning("quality check failed: " + f);
-  for (const auto& w : r.warnings) report.AddWarning(w);
-  for (const auto& n : r.notes) report.AddNote(n);
-
-  // Trim and uncertainties.
-  report.AddSection("Trim: calibrated = matrix * (raw - offset)");
-  Table trim;
-  trim.title = "trim with 1-sigma values";
-  trim.headers = {"", "value ± 1 sigma"};
-  for (int row = 0; row < 3; ++row) {
-    trim.rows.push_back({"matrix row " + std::to_string(row + 1),
-                         MatrixRow(r.trim.matrix, r.sigma_matrix, row)});
-  }
-  std::string off;
-  for (int k = 0; k < 3; ++k) {
-    if (k) off += "   ";
-    off += FormatNumber(r.trim.offset(k), 6) + " ± " + FormatNumber(r.sigma_offset(k), 2);
-  }
-  trim.rows.push_back({"offset (" + in_u + ")", off});
-  trim.rows.push_back({"field strength (" + out_u + ")",
-                       FormatNumber(r.field_strength, 6) +
-                           (r.sigma_field > 0 ? " ± " + FormatNumber(r.sigma_field, 2) : " (given)")});
-  trim.caption = "matrix = scale * R * W: W the symmetric soft-iron correction with det 1, R the "
-                 "magnetometer-to-accelerometer rotation (identity without joint alignment)";
-  report.AddTable(std::move(trim));
-
-  Table cands;
-  cands.title = "models tried";
-  cands.headers = {"model", "supported", "predicted direction error (deg)", "fit error (%)", "why not"};
-  for (const auto& c : r.candidates) {
-    cands.rows.push_back({MagModelName(c.model), c.supported ? "yes" : "no",
-                          FormatNumber(c.direction_error_deg, 3), FormatNumber(c.fit_error_percent, 3),
-                          c.reason});
-  }
-  report.AddTable(std::move(cands));
-
+Readings SplitReadings(const Capture& capture, const MagResult& r) {
   // Samples.
   const Triad m = capture.GetTriad('m');
   const size_t n = m.size();
-  std::vector<double> raw[3], cal[3], rej_raw[3];
-  const MagParams& p = r.fit.params;
+  Readings s;
+  auto& raw = s.raw;
+  auto& cal = s.cal;
+  auto& rej_raw = s.rej_raw;
   for (size_t i = 0; i < n; ++i) {
     const Eigen::Vector3d v = m[i];
     const Eigen::Vector3d c = r.trim.Apply(v);
@@ -136,9 +79,18 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
       cal[k].push_back(c(k));
     }
   }
-  const int pairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+  return s;
+}
+
+const int kPairs[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+
+void AddRawPlots(const Readings& s, const MagResult& r, const std::string& in_u, Report* report_out) {
+  Report& report = *report_out;
+  const MagParams& p = r.fit.params;
+  const auto& raw = s.raw;
+  const auto& rej_raw = s.rej_raw;
   report.AddSection("Raw readings and the fitted ellipsoid");
-  for (const auto& pr : pairs) {
+  for (const auto& pr : kPairs) {
     const int i = pr[0], j = pr[1];
     XyPlot plot;
     plot.title = std::string("raw m") + kAxis[i] + " / m" + kAxis[j];
@@ -160,8 +112,13 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
     plot.caption = "outline of the fitted ellipsoid projected on this plane";
     report.AddPlot(std::move(plot));
   }
+}
+
+void AddCalibratedPlots(const Readings& s, const MagResult& r, const std::string& out_u, Report* report_out) {
+  Report& report = *report_out;
+  const auto& cal = s.cal;
   report.AddSection("Calibrated readings");
-  for (const auto& pr : pairs) {
+  for (const auto& pr : kPairs) {
     const int i = pr[0], j = pr[1];
     XyPlot plot;
     plot.title = std::string("calibrated ") + kAxis[i] + " / " + kAxis[j];
@@ -178,6 +135,11 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
     report.AddPlot(std::move(plot));
   }
 
+}
+
+void AddResidualPlots(const Capture& capture, const MagResult& r, const std::string& in_u, Report* report_out) {
+  Report& report = *report_out;
+  const size_t n = r.fit.residuals.size();
   // Residuals.
   report.AddSection("Residuals (orthogonal distance to the fitted ellipsoid)");
   const double sigma = std::max(r.fit.noise_sigma, 1e-300);
@@ -214,6 +176,13 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
   over_time.series.push_back(Series::Line("residual", tx, r.fit.residuals));
   report.AddPlot(std::move(over_time));
 
+}
+
+void AddCoverageMap(const Capture& capture, const MagResult& r, Report* report_out) {
+  Report& report = *report_out;
+  const Triad m = capture.GetTriad('m');
+  const size_t n = m.size();
+  const MagParams& p = r.fit.params;
   // Coverage map: calibrated directions in an equal-area (cylindrical) projection.
   report.AddSection("Sphere coverage of the calibrated field directions");
   const int cols = 36, rows = 18;
@@ -249,6 +218,98 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
                 FormatNumber(r.coverage.empty_cap_center(1), 2) + ", " +
                 FormatNumber(r.coverage.empty_cap_center(2), 2) + "]";
   report.AddPlot(std::move(map));
+}
+
+void AddSummaryLines(const MagResult& r, const std::string& in_u, const std::string& out_u, Report* report_out) {
+  Report& report = *report_out;
+  report.AddSummary("model", MagModelName(r.model));
+  report.AddSummary("samples", std::to_string(r.samples));
+  report.AddSummary("rejected (disturbances)", std::to_string(r.rejected));
+  report.AddSummary("units", in_u + (out_u != in_u ? " in, " + out_u + " out" : ""));
+  report.AddSummary("field strength", r.field_strength, out_u, 6);
+  report.AddSummary("fit error", r.fit_error_percent, "%", 4);
+  report.AddSummary("soft-iron axis ratio", r.axis_ratio, "", 4);
+  report.AddSummary("residual RMS", r.residual_rms, in_u, 4);
+  report.AddSummary("noise estimate", r.fit.noise_sigma, in_u, 4);
+  report.AddSummary("coverage", 100.0 * r.coverage.bin_share, "% of " +
+                                    std::to_string(r.coverage.bins) + " equal-area bins", 3);
+  report.AddSummary("largest empty cap", r.coverage.largest_empty_cap_deg, "deg", 3);
+  report.AddSummary("predicted direction error (1 sigma, RMS)", r.direction_error.rms_deg, "deg", 3);
+  report.AddSummary("predicted heading error (1 sigma, dip " + FormatNumber(r.heading_dip_deg, 3) +
+                        " deg)",
+                    r.heading_error_deg, "deg", 3);
+  if (r.alignment.estimated) {
+    report.AddSummary("dip angle", r.alignment.dip_deg, "deg", 4);
+    report.AddSummary("mag-accel rotation (1 sigma)", r.alignment.sigma_rotation_deg, "deg", 3);
+  }
+  report.AddSummary("solver iterations", std::to_string(r.fit.iterations));
+}
+
+void AddTrimAndNotes(const MagResult& r, const std::string& in_u, const std::string& out_u, Report* report_out) {
+  Report& report = *report_out;
+  for (const auto& w : r.warnings) report.AddWarning(w);
+  for (const auto& n : r.notes) report.AddNote(n);
+
+  // Trim and uncertainties.
+  report.AddSection("Trim: calibrated = matrix * (raw - offset)");
+  Table trim;
+  trim.title = "trim with 1-sigma values";
+  trim.headers = {"", "value ± 1 sigma"};
+  for (int row = 0; row < 3; ++row) {
+    trim.rows.push_back({"matrix row " + std::to_string(row + 1),
+                         MatrixRow(r.trim.matrix, r.sigma_matrix, row)});
+  }
+  std::string off;
+  for (int k = 0; k < 3; ++k) {
+    if (k) off += "   ";
+    off += FormatNumber(r.trim.offset(k), 6) + " ± " + FormatNumber(r.sigma_offset(k), 2);
+  }
+  trim.rows.push_back({"offset (" + in_u + ")", off});
+  trim.rows.push_back({"field strength (" + out_u + ")",
+                       FormatNumber(r.field_strength, 6) +
+                           (r.sigma_field > 0 ? " ± " + FormatNumber(r.sigma_field, 2) : " (given)")});
+  trim.caption = "matrix = scale * R * W: W the symmetric soft-iron correction with det 1, R the "
+                 "magnetometer-to-accelerometer rotation (identity without joint alignment)";
+  report.AddTable(std::move(trim));
+
+  Table cands;
+  cands.title = "models tried";
+  cands.headers = {"model", "supported", "predicted direction error (deg)", "fit error (%)", "why not"};
+  for (const auto& c : r.candidates) {
+    cands.rows.push_back({MagModelName(c.model), c.supported ? "yes" : "no",
+                          FormatNumber(c.direction_error_deg, 3), FormatNumber(c.fit_error_percent, 3),
+                          c.reason});
+  }
+  report.AddTable(std::move(cands));
+
+}
+
+// The contract's checks in the report module's plain form.
+std::vector<ReportCheck> ReportChecksOf(const Checks& checks) {
+  std::vector<ReportCheck> out;
+  for (const Check& c : checks.items()) {
+    out.push_back({c.name, c.value, c.limit, c.sense == Check::Sense::kAtMost, c.unit, c.passed,
+                   c.hint});
+  }
+  return out;
+}
+
+}  // namespace
+
+Report BuildMagReport(const Capture& capture, const MagResult& r) {
+  Report report("Magnetometer calibration");
+  report.SetSubtitle(capture.source);
+  const std::string in_u = Units(r.input_units);
+  const std::string out_u = Units(r.output_units);
+
+  AddChecksSection(&report, ReportChecksOf(r.checks));
+  AddSummaryLines(r, in_u, out_u, &report);
+  AddTrimAndNotes(r, in_u, out_u, &report);
+  const Readings readings = SplitReadings(capture, r);
+  AddRawPlots(readings, r, in_u, &report);
+  AddCalibratedPlots(readings, r, out_u, &report);
+  AddResidualPlots(capture, r, in_u, &report);
+  AddCoverageMap(capture, r, &report);
   return report;
 }
 

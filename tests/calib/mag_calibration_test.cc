@@ -279,7 +279,7 @@ TEST(MagPipeline, RobustLossRejectsOutliers) {
   o.model = MagModel::kEllipsoid;
   MagResult robust, plain;
   ASSERT_TRUE(CalibrateMagnetometer(cap, o, &robust).ok());
-  o.refine.loss = MagLoss::kNone;
+  o.refine.loss = RobustLoss::None();
   ASSERT_TRUE(CalibrateMagnetometer(cap, o, &plain).ok());
   const Eigen::Vector3d v = truth.config.mag.trim.offset;
   ExpectOffsetWithinSigma(robust, v, kNoise, 3.0);
@@ -582,6 +582,129 @@ TEST(MagOutputs, TrimSectionIsAValidTrimAndTheReportHasItsPlots) {
   const std::string html = report.ToHtml();
   EXPECT_NE(html.find("ellipsoid"), std::string::npos);
   EXPECT_NE(html.find("coverage"), std::string::npos);
+}
+
+// Noise-free points on a cylinder x^2 + y^2 = B^2 satisfy a quadric exactly on the boundary of the
+// ellipsoid-specific constraint (4J - I^2 = 0): no eigenvector of the Li-Griffiths fit qualifies.
+// The fit and the pipeline refuse that with a message instead of reading past the eigenvectors.
+TEST(MagAlgebraic, EllipsoidFitWithoutAnEllipsoidSolutionIsRefused) {
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 400; ++i) {
+    const double phi = 0.37 * i;
+    const double z = -40.0 + 80.0 * ((i * 7919) % 400) / 400.0;
+    pts.emplace_back(45.0 * std::cos(phi), 45.0 * std::sin(phi), z);
+  }
+  MagParams p;
+  const Status s = FitEllipsoidAlgebraic(pts, &p);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find("ellipsoid"), std::string::npos) << s.message();
+  MagOptions o;
+  o.model = MagModel::kEllipsoid;
+  MagResult r;
+  const Status pipeline = CalibrateMagnetometer(FromPoints(pts), o, &r);
+  EXPECT_EQ(pipeline.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(pipeline.message().find("ellipsoid"), std::string::npos) << pipeline.message();
+}
+
+// One reading of 9e6 among normal ones is set aside as a gross outlier (noted, counted as
+// rejected, marked in the per-sample mask at its row) instead of making the capture look like a
+// line; the fit is the one without it.
+TEST(MagGrossOutliers, AReadingOfNineMillionIsSetAsideNotALine) {
+  std::mt19937_64 rng(71);
+  MagParams truth;
+  truth.field = 48;
+  truth.offset = Eigen::Vector3d(10, -20, 5);
+  truth.matrix = RandomSoftIron(&rng);
+  std::vector<Eigen::Vector3d> pts = EllipsoidPoints(truth, 800, kNoise, 180, &rng);
+  MagResult clean;
+  ASSERT_TRUE(CalibrateMagnetometer(FromPoints(pts), MagOptions(), &clean).ok());
+  const size_t row = 321;
+  pts[row] = Eigen::Vector3d(9e6, 12, -3);
+  MagResult r;
+  const Status s = CalibrateMagnetometer(FromPoints(pts), MagOptions(), &r);
+  ASSERT_TRUE(s.ok()) << s.message();
+  EXPECT_EQ(r.gross_outliers, 1);
+  EXPECT_GE(r.rejected, 1);
+  EXPECT_EQ(r.samples, 800);
+  ASSERT_EQ(r.fit.rejected_mask.size(), pts.size());
+  ASSERT_EQ(r.fit.residuals.size(), pts.size());
+  EXPECT_EQ(r.fit.rejected_mask[row], 1);
+  EXPECT_GT(r.fit.residuals[row], 1e6);
+  bool noted = false;
+  for (const auto& n : r.notes) noted |= n.find("gross outlier") != std::string::npos;
+  EXPECT_TRUE(noted);
+  EXPECT_TRUE(r.passed()) << MagQualityStatus(r).message();
+  // The other 799 readings give the clean fit's parameters to well within their uncertainty.
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(r.trim.offset(k), clean.trim.offset(k), 0.5 * clean.sigma_offset(k) + 1e-9);
+  }
+  EXPECT_NEAR(r.field_strength, clean.field_strength, 0.05);
+  // Turned off, the same capture is refused as before (the outlier dominates the scatter).
+  MagOptions off;
+  off.gross_outlier_factor = 0;
+  EXPECT_EQ(CalibrateMagnetometer(FromPoints(pts), off, &r).code(), StatusCode::kInvalidInput);
+}
+
+// The result follows the pipeline contract: Ok with the checks as data, each with its limit and
+// unit, failed ones named in the gate status, and the trim sections keyed by name.
+TEST(MagContract, ChecksCarryValueLimitAndOutcome) {
+  std::mt19937_64 rng(73);
+  MagParams truth;
+  truth.field = 45;
+  const Capture cap = FromPoints(EllipsoidPoints(truth, 600, kNoise, 180, &rng));
+  MagOptions o;
+  o.gate.max_fit_error_percent = 0.05;  // below the noise
+  MagResult r;
+  ASSERT_TRUE(CalibrateMagnetometer(cap, o, &r).ok());
+  EXPECT_FALSE(r.passed());
+  const Check* fit = r.checks.Find("fit_error_percent");
+  ASSERT_NE(fit, nullptr);
+  EXPECT_FALSE(fit->passed);
+  EXPECT_DOUBLE_EQ(fit->limit, 0.05);
+  EXPECT_DOUBLE_EQ(fit->value, r.fit_error_percent);
+  EXPECT_EQ(fit->unit, "%");
+  EXPECT_LT(fit->margin(), 0);
+  for (const char* name : {"converged", "coverage_percent", "empty_cap_deg", "direction_error_deg",
+                           "axis_ratio", "rejected_percent", "field_strength_low_ut",
+                           "field_strength_high_ut"}) {
+    const Check* c = r.checks.Find(name);
+    ASSERT_NE(c, nullptr) << name;
+    EXPECT_TRUE(c->passed) << name;
+    EXPECT_GE(c->margin(), 0) << name;
+  }
+  const Status q = GateStatus(r, "mag");
+  EXPECT_EQ(q.code(), StatusCode::kQualityFailed);
+  EXPECT_NE(q.message().find("fit_error_percent"), std::string::npos) << q.message();
+  EXPECT_EQ(GateExitCode(r), 1);
+  const nlohmann::json sections = MagTrimSections(r);
+  ASSERT_EQ(sections.size(), 1u);
+  EXPECT_EQ(sections["magnetometer"], MagTrimSection(r));
+  // The report opens with the verdict and the checks table.
+  const std::string html = BuildMagReport(cap, r).ToHtml();
+  const size_t checks_at = html.find("Quality checks");
+  ASSERT_NE(checks_at, std::string::npos);
+  EXPECT_LT(checks_at, html.find("Raw readings"));
+  EXPECT_NE(html.find("fit_error_percent"), std::string::npos);
+  EXPECT_NE(html.find("margin"), std::string::npos);
+}
+
+// --loss-scale: the scale (noise sigmas) of the robust loss changes the fit's weights; 0 is the
+// pipeline's default of 3 sigmas.
+TEST(MagLossScale, ZeroIsTheDefaultAndAScaleChangesTheFit) {
+  sim::SimTruth truth;
+  const Capture cap = Simulate("mag-outliers", 61, &truth);
+  MagOptions o;
+  o.joint_alignment = false;
+  o.model = MagModel::kEllipsoid;
+  MagResult zero, three, wide;
+  o.refine.loss = RobustLoss::Cauchy(0);
+  ASSERT_TRUE(CalibrateMagnetometer(cap, o, &zero).ok());
+  o.refine.loss = RobustLoss::Cauchy(kDefaultMagLossScale);
+  ASSERT_TRUE(CalibrateMagnetometer(cap, o, &three).ok());
+  o.refine.loss = RobustLoss::Cauchy(30);
+  ASSERT_TRUE(CalibrateMagnetometer(cap, o, &wide).ok());
+  EXPECT_EQ((zero.fit.params.offset - three.fit.params.offset).norm(), 0.0);
+  EXPECT_GT((wide.fit.params.offset - three.fit.params.offset).norm(), 1e-6);
 }
 
 }  // namespace

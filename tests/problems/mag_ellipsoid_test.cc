@@ -1,5 +1,6 @@
 // Magnetometer ellipsoid residuals and the symmetric unit-determinant manifold: Jacobians against
-// numeric differentiation, manifold invariants, the batch cost against the per-sample reference.
+// numeric differentiation, manifold invariants, and the magnetometer solver's normal equations
+// (calib/mag) against the sum of the per-sample residuals' Jacobians.
 #include "trimlab/problems/mag_ellipsoid.h"
 
 #include <cmath>
@@ -13,6 +14,7 @@
 #include <ceres/manifold_test_utils.h>
 #include <gtest/gtest.h>
 
+#include "trimlab/calib/mag_solver.h"
 #include "trimlab/estimators/mag_model.h"
 #include "trimlab/problems/mag_accel_dip.h"
 
@@ -280,256 +282,279 @@ TEST(MagEllipsoidResidual, AutodiffMatchesNumericDifferentiation) {
   }
 }
 
-// The analytic batch Jacobian against numeric differentiation of the same Evaluate, for every
-// loss, at parameters off the optimum (so robust weights below 1 are exercised), plus one outlier.
-TEST(MagEllipsoidBatchCost, AnalyticJacobianMatchesNumericDifferentiation) {
+// The analytic residual's Jacobian against numeric differentiation of the same Evaluate: at the
+// identity (V = 0, W = I, B = 1), near the singular point (readings close to the centre, where
+// the direction is undefined), at random points off the optimum, and through the manifold.
+TEST(MagEllipsoidAnalyticResidual, JacobianMatchesNumericDifferentiation) {
   std::mt19937_64 rng(17);
-  for (RobustKind kind : {RobustKind::kNone, RobustKind::kHuber, RobustKind::kCauchy}) {
-    const Eigen::Matrix3d w_true = SpdUnitDet({0.8, 1.0, 1.25}, &rng);
-    const Eigen::Vector3d v_true(10, -25, 38);
-    auto points = EllipsoidPoints(v_true, w_true, 45, 40, 0.3, &rng);
-    points.push_back(v_true + Eigen::Vector3d(40, 20, 0));  // an outlier
-    MagEllipsoidBatchCost cost(&points, 0.3, kind, 3.0);
-    const Eigen::Vector3d v = v_true + Eigen::Vector3d(0.4, -0.2, 0.3);
-    ExpectJacobiansMatch(cost, Blocks(v, SpdUnitDet({0.9, 1.0, 1.1}, &rng), 45.3), 1e-6);
-    // Through the manifold, at a well-conditioned point.
-    Eigen::Matrix<double, 6, 1> w6 = Upper(WellConditionedW());
-    Eigen::Vector3d vv = v;
-    double b = 45.3;
-    const SymmetricUnitDetManifold manifold(false);
-    const std::vector<const ceres::Manifold*> manifolds = {nullptr, &manifold, nullptr};
+  std::normal_distribution<double> n01(0.0, 1.0);
+  // Identity.
+  for (const auto& p : EllipsoidPoints(Eigen::Vector3d::Zero(), Eigen::Matrix3d::Identity(), 1.0,
+                                       20, 0.05, &rng)) {
+    const MagEllipsoidAnalyticResidual cost(p, 0.3);
+    ExpectJacobiansMatch(cost, Blocks(Eigen::Vector3d::Zero(), Eigen::Matrix3d::Identity(), 1.0),
+                         1e-6);
+  }
+  // Near the centre: |raw - V| from 1e-2 down to 1e-4 of B (the derivatives grow like 1 / |a|;
+  // the absolute steps of 1e-6 stay well inside).
+  const Eigen::Vector3d v(-20, 35, 4);
+  const Eigen::Matrix3d w = WellConditionedW();
+  for (double share : {1e-2, 1e-3, 1e-4}) {
+    for (int k = 0; k < 5; ++k) {
+      const Eigen::Vector3d dir = Eigen::Vector3d(n01(rng), n01(rng), n01(rng)).normalized();
+      const MagEllipsoidAnalyticResidual cost(v + share * 45.0 * dir, 0.3);
+      ExpectJacobiansMatch(cost, Blocks(v, w, 45.0), 1e-5);
+    }
+  }
+  // Random soft iron, off the optimum, with an outlier.
+  for (int trial = 0; trial < 10; ++trial) {
+    const Eigen::Matrix3d wr = SpdUnitDet({0.8, 1.0, 1.25}, &rng);
+    auto pts = EllipsoidPoints(v, wr, 45, 3, 2.0, &rng);
+    pts.push_back(v + Eigen::Vector3d(40, 20, 0));
+    for (const auto& p : pts) {
+      const MagEllipsoidAnalyticResidual cost(p, 0.3);
+      ExpectJacobiansMatch(cost, Blocks(v + Eigen::Vector3d(0.3, 0, -0.2), wr, 45.2), 1e-6);
+    }
+  }
+  // Through the manifold with Ceres' gradient checker.
+  const SymmetricUnitDetManifold manifold(false);
+  const std::vector<const ceres::Manifold*> manifolds = {nullptr, &manifold, nullptr};
+  Eigen::Matrix<double, 6, 1> w6 = Upper(w);
+  Eigen::Vector3d vv = v;
+  double b = 50.5;
+  for (const auto& p : EllipsoidPoints(v, w, 50, 10, 2.0, &rng)) {
+    const MagEllipsoidAnalyticResidual cost(p, 0.3);
     ceres::NumericDiffOptions nd;
-    // The checker differentiates with Ridders' method from a 1e-2 relative step by default, which
-    // straddles the Huber corner (phi'' jumps there); start it from a small step.
-    nd.ridders_relative_initial_step_size = 1e-5;
     ceres::GradientChecker checker(&cost, &manifolds, nd);
     ceres::GradientChecker::ProbeResults results;
     const double* params[3] = {vv.data(), w6.data(), &b};
-    EXPECT_TRUE(checker.Probe(params, 1e-4, &results))
-        << "loss " << static_cast<int>(kind) << "\n" << results.error_log;
+    EXPECT_TRUE(checker.Probe(params, 1e-4, &results)) << results.error_log;
   }
 }
 
-// Batch residuals equal the per-sample reference, and the robust transform's squares equal
-// Ceres' HuberLoss / CauchyLoss of the squared whitened residual.
-TEST(MagEllipsoidBatchCost, AgreesWithPerSampleResidualsAndCeresLosses) {
+// The analytic residual equals the autodiff reference in value and Jacobian, and at the centre
+// itself (no direction) it is -B / sigma with only dB.
+TEST(MagEllipsoidAnalyticResidual, AgreesWithTheAutodiffReference) {
   std::mt19937_64 rng(19);
   const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
   const Eigen::Vector3d v(5, 6, -7);
-  const double sigma = 0.3, scale = 3.0;
-  auto points = EllipsoidPoints(v, w, 30, 25, 1.5, &rng);
-  Eigen::Matrix<double, 6, 1> w6 = Upper(w);
-  double b = 30.2;
-  const double* params[3] = {v.data(), w6.data(), &b};
-  MagEllipsoidBatchCost plain(&points, sigma, RobustKind::kNone);
-  std::vector<double> r_plain(points.size());
-  ASSERT_TRUE(plain.Evaluate(params, r_plain.data(), nullptr));
-  const ceres::HuberLoss huber(scale);
-  const ceres::CauchyLoss cauchy(scale);
-  MagEllipsoidBatchCost hub(&points, sigma, RobustKind::kHuber, scale);
-  MagEllipsoidBatchCost cau(&points, sigma, RobustKind::kCauchy, scale);
-  std::vector<double> r_hub(points.size()), r_cau(points.size());
-  ASSERT_TRUE(hub.Evaluate(params, r_hub.data(), nullptr));
-  ASSERT_TRUE(cau.Evaluate(params, r_cau.data(), nullptr));
-  for (size_t i = 0; i < points.size(); ++i) {
-    std::unique_ptr<ceres::CostFunction> one(MagEllipsoidResidual::Create(points[i], sigma));
-    double r1;
-    ASSERT_TRUE(one->Evaluate(params, &r1, nullptr));
-    EXPECT_NEAR(r_plain[i], r1, 1e-12 * (1 + std::fabs(r1)));
-    double rho[3];
-    huber.Evaluate(r1 * r1, rho);
-    EXPECT_NEAR(r_hub[i] * r_hub[i], rho[0], 1e-10 * (1 + rho[0]));
-    EXPECT_EQ(std::signbit(r_hub[i]), std::signbit(r1));
-    cauchy.Evaluate(r1 * r1, rho);
-    EXPECT_NEAR(r_cau[i] * r_cau[i], rho[0], 1e-10 * (1 + rho[0]));
+  const auto blocks = Blocks(v, w, 30.2);
+  for (const auto& p : EllipsoidPoints(v, w, 30, 25, 1.5, &rng)) {
+    const MagEllipsoidAnalyticResidual analytic(p, 0.3);
+    std::unique_ptr<ceres::CostFunction> reference(MagEllipsoidResidual::Create(p, 0.3));
+    const auto ja = UserJacobians(analytic, blocks);
+    const auto jr = UserJacobians(*reference, blocks);
+    for (size_t k = 0; k < 3; ++k) {
+      EXPECT_LT((ja[k] - jr[k]).norm(), 1e-12 * (1 + jr[k].norm())) << "block " << k;
+    }
+    double ea, er;
+    std::vector<const double*> ptr;
+    for (auto& b : blocks) ptr.push_back(b.data());
+    ASSERT_TRUE(analytic.Evaluate(ptr.data(), &ea, nullptr));
+    ASSERT_TRUE(reference->Evaluate(ptr.data(), &er, nullptr));
+    EXPECT_NEAR(ea, er, 1e-12 * (1 + std::fabs(er)));
   }
+  const MagEllipsoidAnalyticResidual centre(v, 0.5);
+  const auto jc = UserJacobians(centre, blocks);
+  EXPECT_EQ(jc[0].norm() + jc[1].norm(), 0.0);
+  EXPECT_DOUBLE_EQ(jc[2](0, 0), -2.0);
 }
 
-// The compressed cost (11 residuals) has the batch cost's squared norm and gradient J'e, with and
-// without a Jacobian, and the reweighted Gauss-Newton matrix, for every loss, and for sample
-// counts that are not whole SIMD packets.
-TEST(MagEllipsoidCompressedCost, MatchesTheBatchCostsNormalEquations) {
+// What the solver sums: the cost sum rho(x_i^2), g = sum rho' x_i j_i and
+// H = sum omega_i j_i j_i' (omega = rho' + 2 s rho'' where positive, else rho'), built here from
+// MagEllipsoidAnalyticResidual and Ceres' own losses sample by sample, for every loss, for
+// sample counts that are not whole blocks, with one outlier, with and without a skip mask.
+TEST(MagSolver, NormalEquationsAreTheSumOfTheResidualJacobians) {
+  using calib::RobustLoss;
   std::mt19937_64 rng(37);
-  for (RobustKind kind : {RobustKind::kNone, RobustKind::kHuber, RobustKind::kCauchy}) {
-    for (int n : {1, 7, 40}) {
+  for (RobustLoss loss : {RobustLoss::None(), RobustLoss::Huber(3.0), RobustLoss::Cauchy(3.0)}) {
+    for (int n : {1, 7, 40, 100}) {
       const Eigen::Matrix3d w_true = SpdUnitDet({0.8, 1.0, 1.25}, &rng);
       const Eigen::Vector3d v_true(10, -25, 38);
       auto points = EllipsoidPoints(v_true, w_true, 45, n, 0.3, &rng);
       points.back() += Eigen::Vector3d(30, -20, 10);  // one outlier
-      MagEllipsoidBatchCost batch(&points, 0.3, kind, 3.0);
-      MagEllipsoidCompressedCost compressed(&points, 0.3, kind, 3.0);
-      const auto blocks = Blocks(v_true + Eigen::Vector3d(0.5, -0.3, 0.2),
-                                 SpdUnitDet({0.9, 1.0, 1.1}, &rng), 45.4);
-      const auto jb = UserJacobians(batch, blocks);
-      const auto jc = UserJacobians(compressed, blocks);
-      std::vector<const double*> ptr;
-      for (auto& b : blocks) ptr.push_back(b.data());
-      std::vector<double> eb(points.size()), ec(11), ec_plain(11);
-      ASSERT_TRUE(batch.Evaluate(ptr.data(), eb.data(), nullptr));
-      ASSERT_TRUE(compressed.Evaluate(ptr.data(), ec_plain.data(), nullptr));
-      double* jac[3];
-      std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> js;
-      for (auto& b : blocks) js.emplace_back(11, b.size());
-      for (int k = 0; k < 3; ++k) jac[k] = js[k].data();
-      ASSERT_TRUE(compressed.Evaluate(ptr.data(), ec.data(), jac));
-      const Eigen::Map<const Eigen::VectorXd> e_b(eb.data(), eb.size());
-      const Eigen::Map<const Eigen::VectorXd> e_c(ec.data(), 11), e_cp(ec_plain.data(), 11);
-      EXPECT_NEAR(e_c.squaredNorm(), e_b.squaredNorm(), 1e-10 * e_b.squaredNorm());
-      EXPECT_NEAR(e_cp.squaredNorm(), e_b.squaredNorm(), 1e-10 * e_b.squaredNorm());
-      Eigen::MatrixXd full_b(points.size(), 10), full_c(11, 10);
-      full_b << jb[0], jb[1], jb[2];
-      full_c << jc[0], jc[1], jc[2];
-      // The Gauss-Newton matrix is the reweighted one, sum omega_i j_i j_i' with the plain
-      // whitened residuals x_i, their Jacobian rows j_i and omega = rho' + 2 s rho'' (s = x^2)
-      // where positive, else rho'; without a loss it is the batch cost's J'J.
-      MagEllipsoidBatchCost plain(&points, 0.3, RobustKind::kNone, 3.0);
-      const auto jp = UserJacobians(plain, blocks);
-      std::vector<double> xp(points.size());
-      ASSERT_TRUE(plain.Evaluate(ptr.data(), xp.data(), nullptr));
-      Eigen::MatrixXd full_p(points.size(), 10);
-      full_p << jp[0], jp[1], jp[2];
-      Eigen::MatrixXd h_w = Eigen::MatrixXd::Zero(10, 10);
-      for (size_t i = 0; i < points.size(); ++i) {
-        const double ax = std::fabs(xp[i]);
-        const double q = xp[i] * xp[i] / 9.0;
-        const double omega = kind == RobustKind::kNone    ? 1.0
-                             : kind == RobustKind::kHuber ? (ax <= 3.0 ? 1.0 : 3.0 / ax)
-                             : q < 1                      ? (1 - q) / ((1 + q) * (1 + q))
-                                                          : 1.0 / (1.0 + q);
-        h_w += omega * full_p.row(static_cast<Eigen::Index>(i)).transpose() *
-               full_p.row(static_cast<Eigen::Index>(i));
-      }
-      const Eigen::MatrixXd h_c = full_c.transpose() * full_c;
-      EXPECT_LT((h_c - h_w).norm(), 1e-9 * h_w.norm()) << "loss " << static_cast<int>(kind) << " n " << n;
-      if (kind == RobustKind::kNone) {
-        EXPECT_LT((h_c - full_b.transpose() * full_b).norm(), 1e-9 * h_w.norm());
-      }
-      const Eigen::VectorXd g_b = full_b.transpose() * e_b, g_c = full_c.transpose() * e_c;
-      EXPECT_LT((g_c - g_b).norm(), 1e-9 * (1 + g_b.norm()));
-      // The snapshot keeps the plain distances of every sample.
-      const auto& snap = compressed.last_jacobian_evaluation();
-      ASSERT_TRUE(snap.valid);
-      ASSERT_EQ(snap.distances.size(), points.size());
-      for (size_t i = 0; i < points.size(); ++i) {
-        EXPECT_NEAR(snap.distances[i],
-                    MagEllipsoidDistance<double>(points[i], Eigen::Vector3d(blocks[0].data()),
-                                                 SymmetricFromUpper(blocks[1].data()), blocks[2][0]),
-                    1e-12 * 45);
+      calib::MagParams at;
+      at.offset = v_true + Eigen::Vector3d(0.5, -0.3, 0.2);
+      at.matrix = SpdUnitDet({0.9, 1.0, 1.1}, &rng);
+      at.field = 45.4;
+      const auto blocks = Blocks(at.offset, at.matrix, at.field);
+      std::vector<uint8_t> skip(points.size(), 0);
+      for (size_t i = 0; i < points.size(); i += 3) skip[i] = 1;
+      for (const std::vector<uint8_t>* mask : {static_cast<const std::vector<uint8_t>*>(nullptr),
+                                               static_cast<const std::vector<uint8_t>*>(&skip)}) {
+        std::unique_ptr<ceres::LossFunction> rho_fn;
+        if (loss.kind == RobustLoss::Kind::kHuber) rho_fn = std::make_unique<ceres::HuberLoss>(3.0);
+        if (loss.kind == RobustLoss::Kind::kCauchy) rho_fn = std::make_unique<ceres::CauchyLoss>(3.0);
+        double cost = 0;
+        Eigen::Matrix<double, 10, 10> h = Eigen::Matrix<double, 10, 10>::Zero();
+        Eigen::Matrix<double, 10, 1> g = Eigen::Matrix<double, 10, 1>::Zero();
+        for (size_t i = 0; i < points.size(); ++i) {
+          if (mask != nullptr && (*mask)[i]) continue;
+          const MagEllipsoidAnalyticResidual one(points[i], 0.3);
+          const auto j = UserJacobians(one, blocks);
+          Eigen::Matrix<double, 10, 1> row;
+          row << j[0].transpose(), j[1].transpose(), j[2](0, 0);
+          std::vector<const double*> ptr;
+          for (auto& b : blocks) ptr.push_back(b.data());
+          double x;
+          ASSERT_TRUE(one.Evaluate(ptr.data(), &x, nullptr));
+          double rho[3] = {x * x, 1.0, 0.0};
+          if (rho_fn) rho_fn->Evaluate(x * x, rho);
+          const double curved = rho[1] + 2 * x * x * rho[2];
+          const double omega = curved > 0 ? curved : rho[1];
+          // The weight in closed form (Huber: 1 inside, c / |x| outside; Cauchy with q = x^2/c^2:
+          // (1 - q) / (1 + q)^2 below q = 1, else 1 / (1 + q)).
+          const double ax = std::fabs(x), q = x * x / 9.0;
+          const double omega_closed = loss.kind == RobustLoss::Kind::kNone    ? 1.0
+                                      : loss.kind == RobustLoss::Kind::kHuber ? (ax <= 3.0 ? 1.0 : 3.0 / ax)
+                                      : q < 1 ? (1 - q) / ((1 + q) * (1 + q))
+                                              : 1.0 / (1.0 + q);
+          EXPECT_NEAR(omega, omega_closed, 1e-12);
+          cost += rho[0];
+          g += rho[1] * x * row;
+          h += omega * row * row.transpose();
+        }
+        calib::MagNormalEquations ne;
+        std::vector<double> distances;
+        calib::AccumulateMagNormalEquations(points, at, 0.3, loss, true, mask, &ne, &distances);
+        ASSERT_TRUE(ne.finite);
+        EXPECT_NEAR(ne.cost, cost, 1e-10 * cost);
+        EXPECT_LT((ne.g - g).norm(), 1e-9 * (1 + g.norm())) << "n " << n;
+        EXPECT_LT((ne.h - h).norm(), 1e-9 * (1 + h.norm())) << "n " << n;
+        // Without a Jacobian: the same cost.
+        calib::MagNormalEquations cost_only;
+        calib::AccumulateMagNormalEquations(points, at, 0.3, loss, false, mask, &cost_only, nullptr);
+        EXPECT_NEAR(cost_only.cost, cost, 1e-10 * cost);
+        // Every sample's plain distance, skipped ones too.
+        ASSERT_EQ(distances.size(), points.size());
+        for (size_t i = 0; i < points.size(); ++i) {
+          EXPECT_NEAR(distances[i],
+                      MagEllipsoidDistance<double>(points[i], at.offset, at.matrix, at.field),
+                      1e-12 * 45);
+        }
       }
     }
   }
 }
 
-// The Cauchy cost is summed as the logarithm of a product of the factors 1 + x^2 / c^2; with
-// many far outliers (factors ~1e11 each) over many packets it still equals the batch cost's sum.
-TEST(MagEllipsoidCompressedCost, CauchyCostOverManyFarOutliersMatchesTheBatchCost) {
+// g is half the derivative of the cost the solver minimises (central differences of the cost in
+// each ambient parameter), for every loss.
+TEST(MagSolver, GradientIsTheDerivativeOfTheCost) {
+  using calib::RobustLoss;
+  std::mt19937_64 rng(39);
+  const Eigen::Matrix3d w_true = SpdUnitDet({0.8, 1.0, 1.25}, &rng);
+  const Eigen::Vector3d v_true(10, -25, 38);
+  auto points = EllipsoidPoints(v_true, w_true, 45, 60, 0.3, &rng);
+  points[5] += Eigen::Vector3d(30, -20, 10);
+  for (RobustLoss loss : {RobustLoss::None(), RobustLoss::Huber(3.0), RobustLoss::Cauchy(3.0)}) {
+    calib::MagParams at;
+    at.offset = v_true + Eigen::Vector3d(0.5, -0.3, 0.2);
+    at.matrix = WellConditionedW();
+    at.field = 45.4;
+    calib::MagNormalEquations ne;
+    calib::AccumulateMagNormalEquations(points, at, 0.3, loss, true, nullptr, &ne, nullptr);
+    for (int k = 0; k < 10; ++k) {
+      auto cost_at = [&](double delta) {
+        auto blocks = Blocks(at.offset, at.matrix, at.field);
+        if (k < 3) blocks[0][k] += delta;
+        if (k >= 3 && k < 9) blocks[1][k - 3] += delta;
+        if (k == 9) blocks[2][0] += delta;
+        calib::MagParams p;
+        p.offset = Eigen::Vector3d(blocks[0][0], blocks[0][1], blocks[0][2]);
+        p.matrix = SymmetricFromUpper(blocks[1].data());
+        p.field = blocks[2][0];
+        calib::MagNormalEquations c;
+        calib::AccumulateMagNormalEquations(points, p, 0.3, loss, false, nullptr, &c, nullptr);
+        return c.cost;
+      };
+      const double step = 1e-6;
+      const double numeric = (cost_at(step) - cost_at(-step)) / (2 * step);
+      EXPECT_NEAR(2 * ne.g(k), numeric, 1e-5 * (1 + std::fabs(numeric)))
+          << "loss " << calib::RobustLossName(loss.kind) << " parameter " << k;
+    }
+  }
+}
+
+// With many far outliers (Cauchy terms of 9 log(1e11) each) the cost is still the plain sum of
+// Ceres' CauchyLoss over the samples.
+TEST(MagSolver, CauchyCostOverManyFarOutliersIsTheSumOfCeresLosses) {
   std::mt19937_64 rng(43);
   const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
   const Eigen::Vector3d v(3, 4, 5);
   auto points = EllipsoidPoints(v, w, 40, 301, 0.3, &rng);
   for (size_t i = 0; i < points.size(); i += 3) points[i] += Eigen::Vector3d(3e5, -2e5, 1e5);
-  MagEllipsoidBatchCost batch(&points, 0.3, RobustKind::kCauchy, 3.0);
-  MagEllipsoidCompressedCost compressed(&points, 0.3, RobustKind::kCauchy, 3.0);
-  const auto blocks = Blocks(v, w, 40.0);
-  std::vector<const double*> ptr;
-  for (auto& b : blocks) ptr.push_back(b.data());
-  std::vector<double> eb(points.size()), ec(11);
-  ASSERT_TRUE(batch.Evaluate(ptr.data(), eb.data(), nullptr));
-  ASSERT_TRUE(compressed.Evaluate(ptr.data(), ec.data(), nullptr));
-  const double cost_b = Eigen::Map<const Eigen::VectorXd>(eb.data(), eb.size()).squaredNorm();
-  const double cost_c = Eigen::Map<const Eigen::VectorXd>(ec.data(), 11).squaredNorm();
-  EXPECT_GT(cost_b, 100 * 9 * 20);  // the outliers dominate: ~100 of them at 9 log(1e11) each
-  EXPECT_NEAR(cost_c, cost_b, 1e-12 * cost_b);
-}
-
-// With Hessian reuse the gradient stays exact (up to its part along H's null direction, which
-// the det W = 1 manifold removes) while J'J is the previous point's.
-TEST(MagEllipsoidCompressedCost, HessianReuseKeepsTheGradientExact) {
-  std::mt19937_64 rng(41);
-  const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
-  const Eigen::Vector3d v(3, 4, 5);
-  const auto points = EllipsoidPoints(v, w, 40, 400, 0.3, &rng);  // |e|^2 ~ 400: reuse allowed
-  MagEllipsoidBatchCost batch(&points, 0.3, RobustKind::kCauchy, 3.0);
-  MagEllipsoidCompressedCost reuse(&points, 0.3, RobustKind::kCauchy, 3.0, 1e9);
-  const auto at0 = Blocks(v, w, 40.0);
-  const auto at1 = Blocks(v + Eigen::Vector3d(0.01, 0, 0), w, 40.0);
-  UserJacobians(reuse, at0);
-  EXPECT_FALSE(reuse.last_reused_hessian());
-  const auto jb = UserJacobians(batch, at1);
-  std::vector<const double*> ptr;
-  for (auto& b : at1) ptr.push_back(b.data());
-  std::vector<double> eb(points.size()), ec(11);
-  ASSERT_TRUE(batch.Evaluate(ptr.data(), eb.data(), nullptr));
-  double* jac[3];
-  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> js;
-  for (auto& b : at1) js.emplace_back(11, b.size());
-  for (int k = 0; k < 3; ++k) jac[k] = js[k].data();
-  ASSERT_TRUE(reuse.Evaluate(ptr.data(), ec.data(), jac));
-  EXPECT_TRUE(reuse.last_reused_hessian());
-  Eigen::MatrixXd full_b(points.size(), 10), full_c(11, 10);
-  full_b << jb[0], jb[1], jb[2];
-  full_c << js[0], js[1], js[2];
-  const Eigen::VectorXd g_b = full_b.transpose() * Eigen::Map<const Eigen::VectorXd>(eb.data(), eb.size());
-  const Eigen::VectorXd g_c = full_c.transpose() * Eigen::Map<const Eigen::VectorXd>(ec.data(), 11);
-  // In the tangent space of the manifold (what Ceres uses): P' g.
-  const SymmetricUnitDetManifold manifold(false);
-  Eigen::Matrix<double, 6, 5, Eigen::RowMajor> plus;
-  ASSERT_TRUE(manifold.PlusJacobian(at1[1].data(), plus.data()));
-  Eigen::MatrixXd p = Eigen::MatrixXd::Zero(10, 9);
-  p.topLeftCorner(3, 3).setIdentity();
-  p.block(3, 3, 6, 5) = plus;
-  p(9, 8) = 1;
-  const Eigen::VectorXd gt_b = p.transpose() * g_b, gt_c = p.transpose() * g_c;
-  EXPECT_LT((gt_c - gt_b).norm(), 1e-4 * (1 + gt_b.norm()));
-  // A fresh H follows a reused one.
-  UserJacobians(reuse, at0);
-  EXPECT_FALSE(reuse.last_reused_hessian());
-}
-
-TEST(RobustTransform, DerivativeMatchesFiniteDifferences) {
-  for (RobustKind kind : {RobustKind::kHuber, RobustKind::kCauchy}) {
-    for (double x : {-40.0, -3.5, -1e-5, 0.0, 2e-5, 0.7, 2.9, 3.1, 12.0}) {
-      double phi, d;
-      RobustTransform(kind, 3.0, x, &phi, &d);
-      const double h = 1e-6;
-      double p1, p0, tmp;
-      RobustTransform(kind, 3.0, x + h, &p1, &tmp);
-      RobustTransform(kind, 3.0, x - h, &p0, &tmp);
-      EXPECT_NEAR(d, (p1 - p0) / (2 * h), 1e-6) << "x " << x;
-    }
+  calib::MagParams at;
+  at.offset = v;
+  at.matrix = w;
+  at.field = 40.0;
+  const ceres::CauchyLoss cauchy(3.0);
+  double sum = 0;
+  for (const auto& p : points) {
+    const double x = MagEllipsoidDistance<double>(p, v, w, 40.0) / 0.3;
+    double rho[3];
+    cauchy.Evaluate(x * x, rho);
+    sum += rho[0];
   }
+  calib::MagNormalEquations ne;
+  calib::AccumulateMagNormalEquations(points, at, 0.3, calib::RobustLoss::Cauchy(3.0), true,
+                                      nullptr, &ne, nullptr);
+  EXPECT_GT(sum, 100 * 9 * 20);  // the outliers dominate: ~100 of them at 9 log(1e11) each
+  EXPECT_NEAR(ne.cost, sum, 1e-12 * sum);
+  EXPECT_TRUE(ne.finite);
 }
 
-// The batch cost solves to the truth on noise-free points from a perturbed start, in few
-// iterations (Gauss-Newton on a zero-residual problem converges quadratically).
-TEST(MagEllipsoidBatchCost, NoiseFreeFitRecoversTruth) {
+// The solver reaches the truth on noise-free points from a perturbed start, in few iterations
+// (Gauss-Newton on a zero-residual problem converges quadratically), with det W = 1 kept.
+TEST(MagSolver, NoiseFreeFitRecoversTruth) {
   std::mt19937_64 rng(23);
   const Eigen::Matrix3d w_true = SpdUnitDet({0.8, 1.05, 1.25}, &rng);
   const Eigen::Vector3d v_true(-33, 12, 27);
   const double b_true = 41;
   const auto points = EllipsoidPoints(v_true, w_true, b_true, 200, 0.0, &rng);
-  MagEllipsoidBatchCost cost(&points, 0.3, RobustKind::kCauchy, 3.0);
-  Eigen::Vector3d v = v_true + Eigen::Vector3d(2, -1, 1.5);
-  Eigen::Matrix<double, 6, 1> w6 = Upper(Eigen::Matrix3d::Identity());
-  double b = 44;
-  ceres::Problem::Options po;
-  po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem problem(po);
-  SymmetricUnitDetManifold manifold(false);
-  problem.AddResidualBlock(&cost, nullptr, v.data(), w6.data(), &b);
-  problem.SetManifold(w6.data(), &manifold);
-  ceres::Solver::Options o;
-  o.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-  o.function_tolerance = 1e-16;
-  o.parameter_tolerance = 1e-14;
-  o.gradient_tolerance = 1e-16;
-  ceres::Solver::Summary summary;
-  ceres::Solve(o, &problem, &summary);
-  EXPECT_LT((v - v_true).norm(), 1e-8);
-  EXPECT_LT((SymmetricFromUpper(w6.data()) - w_true).norm(), 1e-10);
-  EXPECT_NEAR(b, b_true, 1e-8);
-  EXPECT_NEAR(SymmetricFromUpper(w6.data()).determinant(), 1.0, 1e-12);
+  calib::MagParams p;
+  p.offset = v_true + Eigen::Vector3d(2, -1, 1.5);
+  p.field = 44;
+  calib::MagSolverOptions o;
+  o.decrement_stop = 1e-9;
+  std::vector<double> distances;
+  calib::MagSolverSummary summary;
+  ASSERT_TRUE(calib::SolveMagModel(points, calib::MagModel::kEllipsoid, 0.3,
+                                   calib::RobustLoss::Cauchy(3.0), o, &p, &distances, &summary)
+                  .ok());
+  EXPECT_TRUE(summary.converged) << summary.message;
+  EXPECT_LE(summary.iterations, 15);
+  EXPECT_LT((p.offset - v_true).norm(), 1e-8);
+  EXPECT_LT((p.matrix - w_true).norm(), 1e-10);
+  EXPECT_NEAR(p.field, b_true, 1e-8);
+  EXPECT_NEAR(p.matrix.determinant(), 1.0, 1e-12);
+  ASSERT_EQ(distances.size(), points.size());
+  for (double d : distances) EXPECT_LT(std::fabs(d), 1e-8);
+}
+
+// The diagonal and hard-iron models stay in their families (W diagonal, W = I).
+TEST(MagSolver, KeepsTheModelsFamily) {
+  std::mt19937_64 rng(29);
+  const Eigen::Matrix3d w_diag = Eigen::Vector3d(1.1, 0.95, 1.0 / (1.1 * 0.95)).asDiagonal();
+  const auto points = EllipsoidPoints(Eigen::Vector3d(4, 5, 6), w_diag, 40, 300, 0.1, &rng);
+  for (calib::MagModel m : {calib::MagModel::kDiagonal, calib::MagModel::kHardIron}) {
+    calib::MagParams p;
+    p.offset = Eigen::Vector3d(3, 6, 5);
+    p.field = 38;
+    std::vector<double> distances;
+    calib::MagSolverSummary summary;
+    ASSERT_TRUE(calib::SolveMagModel(points, m, 0.1, calib::RobustLoss::None(),
+                                     calib::MagSolverOptions(), &p, &distances, &summary)
+                    .ok());
+    EXPECT_TRUE(summary.converged) << summary.message;
+    const Eigen::Matrix3d off = p.matrix - Eigen::Matrix3d(p.matrix.diagonal().asDiagonal());
+    EXPECT_LT(off.norm(), 1e-12);
+    if (m == calib::MagModel::kHardIron) {
+      EXPECT_LT((p.matrix - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+    } else {
+      EXPECT_LT((p.matrix - w_diag).norm(), 0.01);
+    }
+    EXPECT_LT((p.offset - Eigen::Vector3d(4, 5, 6)).norm(), 0.1);
+  }
 }
 
 TEST(MagAccelDipResidual, AutodiffMatchesNumericDifferentiation) {

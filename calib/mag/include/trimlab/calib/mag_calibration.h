@@ -1,11 +1,13 @@
 // Magnetometer hard/soft-iron calibration (docs/mag-calibration.md).
 //
 // Pipeline: raw mx my mz -> geometry checks (refuse identical, collinear, planar, too few) ->
-// closed-form algebraic fit per model (sphere, axis-aligned ellipsoid, Li-Griffiths
-// ellipsoid-specific fit) -> Ceres maximum-likelihood refinement of the orthogonal distance
-// (problems/mag_ellipsoid.h) with a robust loss scaled from the noise estimate -> ceres::Covariance
-// -> predicted direction/heading error -> model selection -> coverage -> optional
-// magnetometer-accelerometer alignment from the dip angle -> quality gate -> MagResult.
+// gross outliers set aside -> closed-form algebraic fit per model (sphere, axis-aligned
+// ellipsoid, Li-Griffiths ellipsoid-specific fit) -> maximum-likelihood refinement of the
+// orthogonal distance (the Levenberg-Marquardt solver of mag_solver.h over the residuals of
+// problems/mag_ellipsoid.h) with a robust loss scaled from the noise estimate -> covariance ->
+// predicted direction/heading error -> model selection -> coverage -> optional
+// magnetometer-accelerometer alignment from the dip angle -> quality checks -> MagResult
+// (pipeline.h: Ok whenever the job ran; the checks carry the verdict).
 //
 // Model: raw = W^-1 h + V + noise, |h| = B, W symmetric positive definite with det W = 1
 // (trimlab/estimators/mag_model.h). Trim: calibrated = matrix * (raw - offset) with
@@ -23,6 +25,8 @@
 #include <Eigen/Geometry>
 #include <nlohmann/json.hpp>
 
+#include "trimlab/calib/pipeline.h"
+#include "trimlab/calib/robust_loss.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/status.h"
 #include "trimlab/estimators/trim.h"
@@ -32,12 +36,9 @@ namespace trimlab::calib {
 // hard_iron: V and B (W = I), 4 parameters. diagonal: V, diagonal W, B, 6 parameters.
 // ellipsoid: V, symmetric W, B, 9 parameters. auto: the richest model the data support.
 enum class MagModel { kAuto, kHardIron, kDiagonal, kEllipsoid };
-enum class MagLoss { kNone, kHuber, kCauchy };
 
 const char* MagModelName(MagModel model);  // "auto", "hard_iron", "diagonal", "ellipsoid"
 Status ParseMagModel(const std::string& name, MagModel* model);
-const char* MagLossName(MagLoss loss);  // "none", "huber", "cauchy"
-Status ParseMagLoss(const std::string& name, MagLoss* loss);
 // Free parameters of a model (hard_iron 4, diagonal 6, ellipsoid 9).
 int MagModelParameters(MagModel model);
 
@@ -62,9 +63,12 @@ Status FitEllipsoidAlgebraic(const std::vector<Eigen::Vector3d>& raw, MagParams*
 // The closed-form fit of `model` (not kAuto).
 Status FitMagAlgebraic(const std::vector<Eigen::Vector3d>& raw, MagModel model, MagParams* params);
 
+// The loss scale (noise sigmas) the pipeline uses when RobustLoss::scale is 0.
+constexpr double kDefaultMagLossScale = 3.0;
+
 struct MagRefineOptions {
-  MagLoss loss = MagLoss::kCauchy;
-  double loss_scale_sigmas = 3.0;  // robust loss scale in units of the noise estimate
+  // The robust loss; its scale in units of the noise estimate (0: kDefaultMagLossScale).
+  RobustLoss loss = RobustLoss::Cauchy();
   double reject_sigmas = 5.0;      // |residual| above this many noise sigmas counts as rejected
   int max_iterations = 50;
   bool compute_covariance = true;
@@ -86,14 +90,14 @@ struct MagFit {
   int rejected = 0;           // samples beyond reject_sigmas * noise_sigma
   std::vector<double> residuals;       // orthogonal distance per sample (units of raw)
   std::vector<uint8_t> rejected_mask;  // 1 for rejected samples
-  int iterations = 0;         // Ceres iterations, all rounds
+  int iterations = 0;         // solver steps, all rounds
   bool converged = false;
   bool has_covariance = false;
   MagCovariance covariance = MagCovariance::Zero();
   std::string covariance_note;  // why the covariance is missing, when it is
 };
 
-// Maximum-likelihood refinement of `model` from `start` (Ceres, problems/mag_ellipsoid.h).
+// Maximum-likelihood refinement of `model` from `start` (SolveMagModel, mag_solver.h).
 Status RefineMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model,
                       const MagParams& start, const MagRefineOptions& options, MagFit* fit);
 // Closed-form start + refinement.
@@ -182,6 +186,11 @@ struct MagOptions {
   int min_samples_ellipsoid = 25;
   double max_support_direction_error_deg = 2.0;
   MagGeometryLimits geometry;
+  // Readings farther from the coordinate-wise median reading than this many times the median
+  // such distance (a field of B reads at most ~2.5 B from it) are gross outliers (a glitch, a
+  // saturated or corrupted sample): they are set aside before the geometry checks and the fits,
+  // counted as rejected and noted. 0 keeps every reading.
+  double gross_outlier_factor = 10.0;
   MagQualityThresholds gate;
   // Rest detection for the joint alignment: window length (s), and the largest standard
   // deviation of the accelerometer within a window relative to its median magnitude.
@@ -212,7 +221,7 @@ struct MagAlignment {
   int rest_poses = 0;
 };
 
-struct MagResult {
+struct MagResult : PipelineResult {
   MagModel model = MagModel::kEllipsoid;
   MagFit fit;  // units of raw, det W = 1
   std::vector<MagCandidate> candidates;
@@ -235,19 +244,22 @@ struct MagResult {
   double heading_error_deg = 0;  // predicted 1 sigma RMS heading error of a level compass
   double heading_dip_deg = 0;    // the dip angle that heading error assumes
   MagAlignment alignment;
-  std::vector<std::string> notes;
+  int gross_outliers = 0;    // readings set aside before the fits (counted in `rejected`)
   std::vector<std::string> warnings;
-  std::vector<std::string> gate_failures;  // empty when every quality check passed
-  bool passed() const { return gate_failures.empty(); }
+  // checks (PipelineResult): converged, fit_error_percent, coverage_percent, empty_cap_deg,
+  // direction_error_deg, axis_ratio, rejected_percent and, for uT data without a given field
+  // strength, field_strength_ut (at least and at most). notes: what was assumed or set aside.
 };
 
 // Runs the pipeline on a capture with mx my mz (and optionally ax ay az). Degenerate captures and
-// models the data cannot support are kInvalidInput. A fit that fails the quality gate is NOT an
-// error here: it comes back with gate_failures set (see MagQualityStatus).
+// models the data cannot support are kInvalidInput. A fit that fails its quality checks is NOT an
+// error here: it comes back Ok with the failed checks in result->checks (see MagQualityStatus).
 Status CalibrateMagnetometer(const Capture& capture, const MagOptions& options, MagResult* result);
-// Ok, or kQualityFailed listing the failed checks.
+// Ok, or kQualityFailed listing the failed checks (GateStatus of pipeline.h).
 Status MagQualityStatus(const MagResult& result);
-// The "magnetometer" section of the trim file (docs/trim-format.md#magnetometer).
+// The trim file sections of the result: {"magnetometer": ...} (docs/trim-format.md#magnetometer).
+nlohmann::json MagTrimSections(const MagResult& result);
+// The "magnetometer" section alone (MagTrimSections(result)["magnetometer"]).
 nlohmann::json MagTrimSection(const MagResult& result);
 // The report lives in trimlab/calib/mag_report.h.
 
