@@ -184,27 +184,7 @@ TRIMLAB_REGISTER_COMMAND(
     "Fits calibrated = matrix * (raw - offset) to a capture with mx my mz rotated through many\n"
     "orientations: closed-form ellipsoid fit, then the maximum-likelihood (orthogonal distance) fit\n"
     "with a robust loss, the parameter covariance, sphere coverage and the predicted heading error.\n"
-    "With ax ay az and rest poses it also aligns the magnetometer to the accelerometer frame.\n"
-    "Captures that cannot support the model (planar motion, too few samples, ...) exit 2 naming the\n"
-    "missing motion; a fit failing the quality checks exits 1 and writes only the report (which\n"
-    "shows why) unless --force writes the trim too.\n"
-    "The magnetometer section is merged into TRIM.json (other sections are kept). The trim is\n"
-    "for the device named by --device-id/--serial; an existing TRIM.json of another device is\n"
-    "refused (exit 2, the file untouched) unless --force re-assigns it. Without --device-id the\n"
-    "file keeps its device, or is \"unidentified\" (a note says so).",
-    "cmd_mag.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunMag);
-
-}  // namespace
-
-TRIMLAB_REGISTER_COMMAND(
-    mag, "mag", "magnetometer hard/soft-iron calibration (ellipsoid fit, ML, with uncertainties)",
-    "Usage: trimlab mag --input CAP.csv --output TRIM.json [--device-id ID [--serial S]]\n"
-    "                   [--model auto|hard_iron|diagonal|ellipsoid] [--loss none|huber|cauchy]\n"
-    "                   [--loss-scale SIGMAS]\n"
-    "                   [--field-strength UT] [--report REPORT.html] [--force]\n"
-    "Fits calibrated = matrix * (raw - offset) to a capture with mx my mz rotated through many\n"
-    "orientations: closed-form ellipsoid fit, then the maximum-likelihood (orthogonal distance) fit\n"
-    "with a robust loss, the parameter covariance, sphere coverage and the predicted heading error.\n"
+    "Readings far off every other (a corrupted sample) are set aside first, with a note.\n"
     "With ax ay az and rest poses it also aligns the magnetometer to the accelerometer frame.\n"
     "Captures that cannot support the model (planar motion, too few samples, ...) exit 2 naming the\n"
     "missing motion; a fit failing the quality checks exits 1 and writes only the report (which\n"

@@ -58,8 +58,9 @@ LossTerms Loss(const ceres::LossFunction* loss, double s) {
   loss->Evaluate(s, rho);
   t.rho = rho[0];
   t.d_rho = rho[1];
+  // Positive beyond rounding (Huber's is exactly 0 outside its corner, computed as ~1e-17).
   const double curved = rho[1] + 2.0 * s * rho[2];
-  t.omega = curved > 0 ? curved : rho[1];
+  t.omega = curved > 1e-9 * rho[1] ? curved : rho[1];
   return t;
 }
 
@@ -239,6 +240,8 @@ Status SolveMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model, do
     distances_at_x =
         DampedStep(raw, model, sigma, loss, ht, gt, &lambda, &x, &ne, distances, summary);
     if (!distances_at_x) {
+      // At the rounding floor (a noise-free capture) no step can lower the cost any more.
+      summary->converged = decrement <= 1e-10 * (1.0 + ne.cost);
       summary->message = "no step reduced the cost";
       break;
     }

@@ -295,17 +295,18 @@ TEST(MagEllipsoidAnalyticResidual, JacobianMatchesNumericDifferentiation) {
     ExpectJacobiansMatch(cost, Blocks(Eigen::Vector3d::Zero(), Eigen::Matrix3d::Identity(), 1.0),
                          1e-6);
   }
-  // Near the centre: |raw - V| from 1e-2 down to 1e-4 of B (the derivatives grow like 1 / |a|;
-  // the absolute steps of 1e-6 stay well inside).
-  const Eigen::Vector3d v(-20, 35, 4);
+  // Near the centre: |raw - V| from 1e-1 down to 1e-3 of B (the derivatives grow like 1 / |a|;
+  // V = 0 keeps the absolute steps at 1e-6, well inside; the autodiff comparison below goes
+  // closer still).
   const Eigen::Matrix3d w = WellConditionedW();
-  for (double share : {1e-2, 1e-3, 1e-4}) {
+  for (double share : {1e-1, 1e-2, 1e-3}) {
     for (int k = 0; k < 5; ++k) {
       const Eigen::Vector3d dir = Eigen::Vector3d(n01(rng), n01(rng), n01(rng)).normalized();
-      const MagEllipsoidAnalyticResidual cost(v + share * 45.0 * dir, 0.3);
-      ExpectJacobiansMatch(cost, Blocks(v, w, 45.0), 1e-5);
+      const MagEllipsoidAnalyticResidual cost(share * 45.0 * dir, 0.3);
+      ExpectJacobiansMatch(cost, Blocks(Eigen::Vector3d::Zero(), w, 45.0), 1e-5);
     }
   }
+  const Eigen::Vector3d v(-20, 35, 4);
   // Random soft iron, off the optimum, with an outlier.
   for (int trial = 0; trial < 10; ++trial) {
     const Eigen::Matrix3d wr = SpdUnitDet({0.8, 1.0, 1.25}, &rng);
@@ -325,10 +326,16 @@ TEST(MagEllipsoidAnalyticResidual, JacobianMatchesNumericDifferentiation) {
   for (const auto& p : EllipsoidPoints(v, w, 50, 10, 2.0, &rng)) {
     const MagEllipsoidAnalyticResidual cost(p, 0.3);
     ceres::NumericDiffOptions nd;
+    // Ridders' extrapolation from the default 1e-2 relative step misjudges the curvature of the
+    // chart for some of these points (the autodiff reference fails the same way); start smaller.
+    nd.ridders_relative_initial_step_size = 1e-4;
     ceres::GradientChecker checker(&cost, &manifolds, nd);
     ceres::GradientChecker::ProbeResults results;
     const double* params[3] = {vv.data(), w6.data(), &b};
     EXPECT_TRUE(checker.Probe(params, 1e-4, &results)) << results.error_log;
+    std::unique_ptr<ceres::CostFunction> reference(MagEllipsoidResidual::Create(p, 0.3));
+    ceres::GradientChecker ref_checker(reference.get(), &manifolds, nd);
+    EXPECT_TRUE(ref_checker.Probe(params, 1e-4, &results)) << "autodiff " << results.error_log;
   }
 }
 
@@ -339,7 +346,11 @@ TEST(MagEllipsoidAnalyticResidual, AgreesWithTheAutodiffReference) {
   const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
   const Eigen::Vector3d v(5, 6, -7);
   const auto blocks = Blocks(v, w, 30.2);
-  for (const auto& p : EllipsoidPoints(v, w, 30, 25, 1.5, &rng)) {
+  auto points = EllipsoidPoints(v, w, 30, 25, 1.5, &rng);
+  for (double share : {1e-2, 1e-4, 1e-6}) {  // near the centre
+    points.push_back(v + share * 30.0 * Eigen::Vector3d(0.6, -0.48, 0.64));
+  }
+  for (const auto& p : points) {
     const MagEllipsoidAnalyticResidual analytic(p, 0.3);
     std::unique_ptr<ceres::CostFunction> reference(MagEllipsoidResidual::Create(p, 0.3));
     const auto ja = UserJacobians(analytic, blocks);
@@ -361,7 +372,8 @@ TEST(MagEllipsoidAnalyticResidual, AgreesWithTheAutodiffReference) {
 }
 
 // What the solver sums: the cost sum rho(x_i^2), g = sum rho' x_i j_i and
-// H = sum omega_i j_i j_i' (omega = rho' + 2 s rho'' where positive, else rho'), built here from
+// H = sum omega_i j_i j_i' (omega = rho' + 2 s rho'' where positive beyond rounding, else rho'),
+// built here from
 // MagEllipsoidAnalyticResidual and Ceres' own losses sample by sample, for every loss, for
 // sample counts that are not whole blocks, with one outlier, with and without a skip mask.
 TEST(MagSolver, NormalEquationsAreTheSumOfTheResidualJacobians) {
@@ -401,7 +413,7 @@ TEST(MagSolver, NormalEquationsAreTheSumOfTheResidualJacobians) {
           double rho[3] = {x * x, 1.0, 0.0};
           if (rho_fn) rho_fn->Evaluate(x * x, rho);
           const double curved = rho[1] + 2 * x * x * rho[2];
-          const double omega = curved > 0 ? curved : rho[1];
+          const double omega = curved > 1e-9 * rho[1] ? curved : rho[1];
           // The weight in closed form (Huber: 1 inside, c / |x| outside; Cauchy with q = x^2/c^2:
           // (1 - q) / (1 + q)^2 below q = 1, else 1 / (1 + q)).
           const double ax = std::fabs(x), q = x * x / 9.0;
@@ -550,10 +562,10 @@ TEST(MagSolver, KeepsTheModelsFamily) {
     EXPECT_LT(off.norm(), 1e-12);
     if (m == calib::MagModel::kHardIron) {
       EXPECT_LT((p.matrix - Eigen::Matrix3d::Identity()).norm(), 1e-12);
-    } else {
+    } else {  // the diagonal model describes these data: it finds them
       EXPECT_LT((p.matrix - w_diag).norm(), 0.01);
+      EXPECT_LT((p.offset - Eigen::Vector3d(4, 5, 6)).norm(), 0.05);
     }
-    EXPECT_LT((p.offset - Eigen::Vector3d(4, 5, 6)).norm(), 0.1);
   }
 }
 
