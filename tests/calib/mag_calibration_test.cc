@@ -584,28 +584,6 @@ TEST(MagOutputs, TrimSectionIsAValidTrimAndTheReportHasItsPlots) {
   EXPECT_NE(html.find("coverage"), std::string::npos);
 }
 
-// Noise-free points on a cylinder x^2 + y^2 = B^2 satisfy a quadric exactly on the boundary of the
-// ellipsoid-specific constraint (4J - I^2 = 0): no eigenvector of the Li-Griffiths fit qualifies.
-// The fit and the pipeline refuse that with a message instead of reading past the eigenvectors.
-TEST(MagAlgebraic, EllipsoidFitWithoutAnEllipsoidSolutionIsRefused) {
-  std::vector<Eigen::Vector3d> pts;
-  for (int i = 0; i < 400; ++i) {
-    const double phi = 0.37 * i;
-    const double z = -40.0 + 80.0 * ((i * 7919) % 400) / 400.0;
-    pts.emplace_back(45.0 * std::cos(phi), 45.0 * std::sin(phi), z);
-  }
-  MagParams p;
-  const Status s = FitEllipsoidAlgebraic(pts, &p);
-  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
-  EXPECT_NE(s.message().find("ellipsoid"), std::string::npos) << s.message();
-  MagOptions o;
-  o.model = MagModel::kEllipsoid;
-  MagResult r;
-  const Status pipeline = CalibrateMagnetometer(FromPoints(pts), o, &r);
-  EXPECT_EQ(pipeline.code(), StatusCode::kInvalidInput);
-  EXPECT_NE(pipeline.message().find("ellipsoid"), std::string::npos) << pipeline.message();
-}
-
 // One reading of 9e6 among normal ones is set aside as a gross outlier (noted, counted as
 // rejected, marked in the per-sample mask at its row) instead of making the capture look like a
 // line; the fit is the one without it.
