@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "trimlab/calib/mag_calibration.h"
+#include "trimlab/calib/mag_solver.h"
 #include "trimlab/datasets/capture.h"
 
 namespace trimlab::calib::internal {
@@ -20,6 +21,13 @@ void EstimateMagAccelAlignment(const Capture& capture, const MagParams& params,
 // The closed-form fit of `model` (not kAuto) over the samples not marked 1 in `skip` (null: all).
 Status FitMagAlgebraicMasked(const std::vector<Eigen::Vector3d>& raw,
                              const std::vector<uint8_t>* skip, MagModel model, MagParams* params);
+
+// AccumulateMagNormalEquations (mag_solver.h) with the parts chosen: the gradient and, with
+// `hessian`, H (without either, the cost alone). The solver's chord steps take the gradient alone.
+void AccumulateMag(const std::vector<Eigen::Vector3d>& raw, const MagParams& params, double sigma,
+                   const RobustLoss& loss, bool gradient, bool hessian,
+                   const std::vector<uint8_t>* skip, MagNormalEquations* ne,
+                   std::vector<double>* distances);
 
 // 1.4826 * median |r| (the noise standard deviation for Gaussian residuals, robust to outliers),
 // from an evenly strided subset of at most 512 residuals.

@@ -11,6 +11,7 @@
 #include <ceres/loss_function.h>
 
 #include "ceres_loss.h"
+#include "mag_internal.h"
 #include "trimlab/estimators/mag_model.h"
 #include "trimlab/problems/mag_ellipsoid.h"
 
@@ -22,7 +23,7 @@ constexpr double kDefaultLossScale = 3.0;  // sigmas, when the loss leaves it to
 // Samples are summed into H a block at a time: the block's Jacobian columns and their weighted
 // copies, then one small matrix product (no per-sample outer product, nothing kept beyond the
 // block).
-constexpr int kBlock = 32;
+constexpr int kBlock = 128;
 using Block = Eigen::Matrix<double, 10, kBlock>;
 
 struct BlockSums {
@@ -31,14 +32,14 @@ struct BlockSums {
   Eigen::Matrix<double, kBlock, 1> gx = Eigen::Matrix<double, kBlock, 1>::Zero();  // rho' x
   int fill = 0;
 
-  void Flush(MagNormalEquations* ne) {
+  void Flush(bool hessian, MagNormalEquations* ne) {
     if (fill == 0) return;
     for (int c = fill; c < kBlock; ++c) {
       j.col(c).setZero();
       jw.col(c).setZero();
       gx(c) = 0;
     }
-    ne->h.noalias() += jw * j.transpose();
+    if (hessian) ne->h.noalias() += jw * j.transpose();
     ne->g.noalias() += j * gx;
     fill = 0;
   }
@@ -133,11 +134,13 @@ bool DampedStep(const std::vector<Eigen::Vector3d>& raw, MagModel model, double 
     const Eigen::VectorXd delta = -a.ldlt().solve(gt);
     Point candidate;
     if (delta.allFinite() && Plus(*x, delta, tw, &candidate)) {
+      // The candidate's cost and gradient; its H only when needed (SolveMagModel: chord).
       MagNormalEquations next;
-      AccumulateMagNormalEquations(raw, ParamsOf(candidate), sigma, loss, true, nullptr, &next,
-                                   distances);
+      internal::AccumulateMag(raw, ParamsOf(candidate), sigma, loss, true, false, nullptr, &next,
+                              distances);
       ++summary->evaluations;
       if (next.finite && next.cost < ne->cost) {
+        next.h = ne->h;
         *x = candidate;
         *ne = next;
         *lambda = std::max(*lambda * 0.1, 1e-12);
@@ -155,6 +158,14 @@ void AccumulateMagNormalEquations(const std::vector<Eigen::Vector3d>& raw, const
                                   double sigma, const RobustLoss& loss, bool jacobian,
                                   const std::vector<uint8_t>* skip, MagNormalEquations* ne,
                                   std::vector<double>* distances) {
+  internal::AccumulateMag(raw, params, sigma, loss, jacobian, jacobian, skip, ne, distances);
+}
+
+void internal::AccumulateMag(const std::vector<Eigen::Vector3d>& raw, const MagParams& params,
+                             double sigma, const RobustLoss& loss, bool gradient, bool hessian,
+                             const std::vector<uint8_t>* skip, MagNormalEquations* ne,
+                             std::vector<double>* distances) {
+  const bool jacobian = gradient || hessian;
   const std::unique_ptr<ceres::LossFunction> loss_fn(NewCeresLoss(loss, kDefaultLossScale));
   const Point x = PointOf(params);
   const double inv_sigma = 1.0 / sigma;
@@ -181,9 +192,9 @@ void AccumulateMagNormalEquations(const std::vector<Eigen::Vector3d>& raw, const
       block.jw(k, c) = t.omega * jk;
     }
     block.gx(c) = t.d_rho * e;
-    if (block.fill == kBlock) block.Flush(ne);
+    if (block.fill == kBlock) block.Flush(hessian, ne);
   }
-  block.Flush(ne);
+  block.Flush(hessian, ne);
   ne->finite = finite && std::isfinite(ne->cost) && ne->h.allFinite() && ne->g.allFinite();
 }
 
@@ -214,11 +225,25 @@ Status SolveMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model, do
   if (!ne.finite) return Status::InvalidInput("the magnetometer refinement failed: non-finite start");
   double lambda = options.initial_lambda;
   bool distances_at_x = true;
+  bool h_stale = false;  // ne.h is the previous point's (the gradient is always the current one's)
   for (;;) {
     Eigen::MatrixXd ht;
     Eigen::VectorXd gt;
     double decrement = 0;
-    if (!TangentSystem(ne, MagTangentBasis(model, ParamsOf(x)), &ht, &gt, &decrement)) {
+    const bool solved = TangentSystem(ne, MagTangentBasis(model, ParamsOf(x)), &ht, &gt, &decrement);
+    if (solved && h_stale && decrement < options.decrement_stop * options.decrement_stop) {
+      summary->decrement = decrement;
+      summary->converged = true;
+      summary->message = "Newton decrement (chord) below the stop";
+      break;
+    }
+    if (h_stale) {  // refresh H at the current point before judging or stepping
+      internal::AccumulateMag(raw, ParamsOf(x), sigma, loss, true, true, nullptr, &ne, distances);
+      ++summary->evaluations;
+      h_stale = false;
+      continue;
+    }
+    if (!solved) {
       if (summary->iterations == 0) {
         return Status::InvalidInput(
             "the magnetometer refinement failed: the data do not determine the parameters");
@@ -239,6 +264,7 @@ Status SolveMagModel(const std::vector<Eigen::Vector3d>& raw, MagModel model, do
     const double cost_before = ne.cost;
     distances_at_x =
         DampedStep(raw, model, sigma, loss, ht, gt, &lambda, &x, &ne, distances, summary);
+    h_stale = distances_at_x;
     if (!distances_at_x) {
       // At the rounding floor (a noise-free capture) no step can lower the cost any more.
       summary->converged = decrement <= 1e-10 * (1.0 + ne.cost);

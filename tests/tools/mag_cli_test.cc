@@ -235,6 +235,38 @@ TEST(MagCli, BadOptionsExitTwo) {
   EXPECT_EQ(RunCli("mag --input " + cap).exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --no-such-flag").exit_code, 2);
   EXPECT_EQ(RunCli("mag --input " + cap + " --output /no/such/dir/trim.json").exit_code, 2);
+  EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --loss-scale -1").exit_code, 2);
+  EXPECT_EQ(RunCli("mag --input " + cap + " --output " + out + " --loss-scale nan").exit_code, 2);
+}
+
+// --loss-scale is taken (and recorded with --loss in the provenance); a corrupted reading of 9e6
+// in the capture is set aside with a note instead of refusing the capture as a line.
+TEST(MagCli, LossScaleAndAGrossOutlier) {
+  const std::string cap = SimulatedCapture("mag-tumble", 28, 20.0);
+  std::string text = ReadText(cap);
+  // Replace the magnetometer of the 100th data row by a gross outlier.
+  size_t at = 0;
+  for (int line = 0; line < 101; ++line) at = text.find('\n', at) + 1;
+  const size_t end = text.find('\n', at);
+  std::string row = text.substr(at, end - at);
+  for (int k = 0; k < 3; ++k) row = row.substr(0, row.rfind(','));
+  text = text.substr(0, at) + row + ",9e6,12,-3" + text.substr(end);
+  const std::string bad = TempPath("mag_gross.csv");
+  {
+    FILE* f = std::fopen(bad.c_str(), "w");
+    ASSERT_NE(f, nullptr);
+    std::fputs(text.c_str(), f);
+    std::fclose(f);
+  }
+  const std::string out = TempPath("mag_gross.json");
+  std::remove(out.c_str());
+  const CliResult r = RunCli("mag --input " + bad + " --output " + out + " --loss huber --loss-scale 4");
+  ASSERT_EQ(r.exit_code, 0) << r.out;
+  EXPECT_NE(r.out.find("gross outlier"), std::string::npos) << r.out;
+  const nlohmann::json m = LoadTrim(out)["magnetometer"];
+  EXPECT_EQ(m["provenance"]["options"]["loss"], "huber");
+  EXPECT_EQ(m["provenance"]["options"]["loss_scale"], 4.0);
+  EXPECT_GE(m["rejected"].get<int>(), 1);
 }
 
 }  // namespace
