@@ -16,7 +16,9 @@
 // for hard iron), takes damped Gauss-Newton steps (H_t + lambda diag H_t) delta = -g_t, accepts a
 // step when the cost falls, and stops once the Newton decrement g_t' H_t^-1 g_t is below
 // decrement_stop^2: the point is then within decrement_stop standard deviations of the optimum in
-// the metric of the Fisher information.
+// the metric of the Fisher information. A candidate is evaluated with cost and gradient only; once
+// accepted, its decrement is judged with the previous point's H (a chord step: the gradient is
+// exact, so is the optimum), and H is summed afresh only when that does not stop the solve.
 #pragma once
 
 #include <cstdint>
