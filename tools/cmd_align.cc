@@ -59,19 +59,9 @@ Status ResolveOldNames() {
   return Status::Ok();
 }
 
-// --loss (the command's default when not given: the flag is shared with mag) and --loss-scale.
-Status LossFromFlags(calib::RobustLoss* loss) {
-  const bool given = !gflags::GetCommandLineFlagInfoOrDie("loss").is_default;
-  TRIMLAB_RETURN_IF_ERROR(
-      calib::ParseRobustLoss(given ? FLAGS_loss : kDefaultLoss, &loss->kind).WithPrefix("--loss"));
-  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
-  loss->scale = FLAGS_loss_scale;
-  return Status::Ok();
-}
-
 Status Options(calib::AlignOptions* o) {
   TRIMLAB_RETURN_IF_ERROR(ResolveOldNames());
-  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(&o->loss));
+  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(kDefaultLoss, &o->loss));
   const double gates[] = {FLAGS_max_pose_residual_deg, FLAGS_max_field_residual_deg,
                           FLAGS_max_align_sigma_deg};
   for (double v : gates) {

@@ -12,6 +12,7 @@
 #include "input.h"
 #include "trimlab/calib/allan.h"
 #include "trimlab/datasets/atomic_file.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_int32(taus_per_octave, 4, "cluster times per octave of tau (1..32)");
 DEFINE_double(tau_min, 0.0, "smallest tau in s (0: one sample period)");
@@ -28,7 +29,7 @@ DECLARE_double(gyro_lsb_per_dps);
 namespace trimlab::tools {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kStandardGravity = 9.80665;  // m/s^2 per g (the unit, not the local gravity)
 
 Status Options(calib::AllanOptions* o) {

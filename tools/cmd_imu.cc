@@ -12,6 +12,7 @@
 #include "trimlab/calib/imu_calibration.h"
 #include "trimlab/datasets/atomic_file.h"
 #include "trimlab/datasets/poses.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_double(rest_s, 30.0, "length of the rest period the capture starts with (s)");
 DEFINE_double(gravity, 9.80665, "local gravity in m/s^2 (the calibrated accelerometer norm at rest)");
@@ -62,16 +63,6 @@ Status ResolveOldNames() {
                               {"min_temp_span_c", "min_temp_span"},
                               {"loss", "robust_loss"}};
   for (const auto& r : renamed) TRIMLAB_RETURN_IF_ERROR(ResolveRenamedFlag(r[0], r[1]));
-  return Status::Ok();
-}
-
-// --loss (the command's default when not given: the flag is shared with mag) and --loss-scale.
-Status LossFromFlags(calib::RobustLoss* loss) {
-  const bool given = !gflags::GetCommandLineFlagInfoOrDie("loss").is_default;
-  TRIMLAB_RETURN_IF_ERROR(
-      calib::ParseRobustLoss(given ? FLAGS_loss : kDefaultLoss, &loss->kind).WithPrefix("--loss"));
-  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
-  loss->scale = FLAGS_loss_scale;
   return Status::Ok();
 }
 
@@ -137,7 +128,7 @@ Status FixtureFromFlags(calib::ImuCalibrationOptions* o) {
 Status Options(calib::ImuCalibrationOptions* o) {
   TRIMLAB_RETURN_IF_ERROR(ResolveOldNames());
   TRIMLAB_RETURN_IF_ERROR(CheckNumbers());
-  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(&o->loss));
+  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(kDefaultLoss, &o->loss));
   o->rest_seconds = FLAGS_rest_s;
   o->gravity = FLAGS_gravity;
   o->window_seconds = FLAGS_window_s;
@@ -146,7 +137,7 @@ Status Options(calib::ImuCalibrationOptions* o) {
   o->scale_tolerance = FLAGS_max_scale_error;
   o->temp_min_span_c = FLAGS_min_temp_span_c;
   if (FLAGS_accel_lsb_per_g > 0.0) o->accel_nominal_scale = FLAGS_gravity / FLAGS_accel_lsb_per_g;
-  if (FLAGS_gyro_lsb_per_dps > 0.0) o->gyro_nominal_scale = (M_PI / 180.0) / FLAGS_gyro_lsb_per_dps;
+  if (FLAGS_gyro_lsb_per_dps > 0.0) o->gyro_nominal_scale = trimlab::kRadPerDeg / FLAGS_gyro_lsb_per_dps;
   if (FLAGS_raw_units == "auto") {
     o->accel_units = o->gyro_units = calib::RawUnits::kAuto;
   } else if (FLAGS_raw_units == "si") {
@@ -213,7 +204,7 @@ nlohmann::json ProvenanceOptions() {
           {"gyro_lsb_per_dps", FLAGS_gyro_lsb_per_dps},
           {"max_misalignment_deg", FLAGS_max_misalignment_deg},
           {"max_scale_error", FLAGS_max_scale_error},
-          {"loss", gflags::GetCommandLineFlagInfoOrDie("loss").is_default ? kDefaultLoss : FLAGS_loss},
+          {"loss", LossNameFromFlags(kDefaultLoss)},
           {"loss_scale", FLAGS_loss_scale},
           {"window_s", FLAGS_window_s},
           {"min_temp_span_c", FLAGS_min_temp_span_c}};

@@ -16,12 +16,6 @@
 #include "trimlab/datasets/atomic_file.h"
 
 DEFINE_string(model, "auto", "auto | hard_iron | diagonal | ellipsoid (auto: the richest model the data support)");
-DEFINE_string(loss, "cauchy",
-              "none | huber | cauchy: robust loss of the magnetometer fit on the orthogonal "
-              "distances, its scale set by --loss-scale");
-DEFINE_double(loss_scale, 0.0,
-              "robust loss scale in noise sigmas, the noise estimated from the capture's own "
-              "residuals (0: 3 sigmas)");
 DEFINE_double(field_strength, 0.0,
               "local geomagnetic field strength in uT (> 0: the trim maps onto a sphere of this "
               "radius, output in uT)");
@@ -38,11 +32,18 @@ DEFINE_double(max_field, 70.0, "quality gate: largest plausible field strength (
 namespace trimlab::tools {
 namespace {
 
+constexpr const char* kDefaultLoss = "cauchy";
+
+TRIMLAB_COMMAND_FLAG_HELP(mag_loss_help, "mag", "loss",
+                          "none | huber | cauchy: robust loss of the magnetometer fit on the "
+                          "orthogonal distances, its scale set by --loss-scale", kDefaultLoss);
+TRIMLAB_COMMAND_FLAG_HELP(mag_loss_scale_help, "mag", "loss_scale",
+                          "robust loss scale in noise sigmas, the noise estimated from the "
+                          "capture's own residuals (0: 3 sigmas)", "");
+
 Status Options(calib::MagOptions* o) {
   TRIMLAB_RETURN_IF_ERROR(calib::ParseMagModel(FLAGS_model, &o->model));
-  TRIMLAB_RETURN_IF_ERROR(calib::ParseRobustLoss(FLAGS_loss, &o->refine.loss.kind));
-  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
-  o->refine.loss.scale = FLAGS_loss_scale;
+  TRIMLAB_RETURN_IF_ERROR(LossFromFlags(kDefaultLoss, &o->refine.loss));
   if (!(FLAGS_field_strength >= 0) || !std::isfinite(FLAGS_field_strength) ||
       FLAGS_field_strength > 1e4) {
     return Status::InvalidInput("--field-strength must be a field strength in uT (e.g. 48.5)");
@@ -105,7 +106,7 @@ void SetProvenance(const std::string& input, const calib::MagResult& result,
   info->provenance.capture = input;
   info->provenance.model = calib::MagModelName(result.model);
   info->provenance.options = {{"model", FLAGS_model},
-                              {"loss", FLAGS_loss},
+                              {"loss", LossNameFromFlags(kDefaultLoss)},
                               {"loss_scale", FLAGS_loss_scale},
                               {"field_strength_ut", FLAGS_field_strength},
                               {"joint", FLAGS_joint},
@@ -193,6 +194,7 @@ TRIMLAB_REGISTER_COMMAND(
     "for the device named by --device-id/--serial; an existing TRIM.json of another device is\n"
     "refused (exit 2, the file untouched) unless --force re-assigns it. Without --device-id the\n"
     "file keeps its device, or is \"unidentified\" (a note says so).",
-    "cmd_mag.cc", {"input", "output", "report", "force", "device_id", "serial"}, &RunMag);
+    "cmd_mag.cc", {"input", "output", "report", "force", "device_id", "serial", "loss", "loss_scale"},
+    &RunMag);
 
 }  // namespace trimlab::tools

@@ -18,6 +18,7 @@ DEFINE_string(filter_params, "",
 DEFINE_string(serial, "", "the device's serial number (optional; same characters and checks as --device-id)");
 DEFINE_bool(force, false,
             "write the result even when it fails the quality checks (exit code stays 1)");
+DEFINE_string(loss, "", "none | huber | cauchy: the robust loss of the fit (empty: the command's default)");
 DEFINE_double(loss_scale, 0.0,
               "where the robust loss starts, in noise sigmas of the whitened residual (0: the "
               "command's default for the loss)");
@@ -96,6 +97,18 @@ Status TrimOutputFromFlags(calib::TrimSectionInfo* info) {
   TRIMLAB_RETURN_IF_ERROR(RequireFlag(FLAGS_output, "output"));
   TRIMLAB_RETURN_IF_ERROR(CheckWritable(FLAGS_output));
   if (!FLAGS_report.empty()) TRIMLAB_RETURN_IF_ERROR(CheckWritable(FLAGS_report));
+  return Status::Ok();
+}
+
+std::string LossNameFromFlags(const char* command_default) {
+  return FLAGS_loss.empty() ? std::string(command_default) : FLAGS_loss;
+}
+
+Status LossFromFlags(const char* command_default, calib::RobustLoss* loss) {
+  TRIMLAB_RETURN_IF_ERROR(calib::ParseRobustLoss(LossNameFromFlags(command_default), &loss->kind)
+                              .WithPrefix("--loss"));
+  TRIMLAB_RETURN_IF_ERROR(calib::CheckLossScale(FLAGS_loss_scale));
+  loss->scale = FLAGS_loss_scale;
   return Status::Ok();
 }
 

@@ -6,6 +6,7 @@
 
 #include <gflags/gflags.h>
 
+#include "trimlab/calib/robust_loss.h"
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/status.h"
 
@@ -17,7 +18,7 @@ DECLARE_string(device_id);
 DECLARE_string(serial);
 DECLARE_string(filter_params);
 DECLARE_bool(force);
-DECLARE_string(loss);  // defined by cmd_mag.cc; imu and align accept it too
+DECLARE_string(loss);
 DECLARE_double(loss_scale);
 DECLARE_bool(quiet);
 DECLARE_bool(verbose);
@@ -32,6 +33,11 @@ Status IdentityFromFlags(calib::TrimIdentity* identity);
 // What a command that writes a trim section checks before its work: the identity flags (and
 // --force, which lets them re-assign the file), --output given and writable, --report writable.
 Status TrimOutputFromFlags(calib::TrimSectionInfo* info);
+
+// --loss (empty: `command_default`) and --loss-scale, checked, for a command with a robust fit.
+Status LossFromFlags(const char* command_default, calib::RobustLoss* loss);
+// The --loss the command runs with (for provenance).
+std::string LossNameFromFlags(const char* command_default);
 
 // Flags (gflags names) whose value names a file the command reads, or one it writes.
 bool IsInputPathFlag(const std::string& flag);

@@ -28,6 +28,7 @@
 
 #include "trimlab/calib/allan.h"
 #include "trimlab/datasets/csv.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_string(cases, "1@1000,3@100,10@200", "simulated logs: HOURS@RATE_HZ, comma-separated");
 DEFINE_uint64(seed, 1, "first random seed");
@@ -37,7 +38,7 @@ DEFINE_double(accel_lsb_per_g, 0.0, "real log in counts: accelerometer counts pe
 namespace {
 
 using trimlab::calib::AllanTerm;
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 // The default sensor: a good MEMS gyroscope (0.003 deg/s/sqrt(Hz), 4 deg/h, 20 deg/h/sqrt(h)),
 // whose white noise meets the bias plateau near 14 s and the walk near 200 s.
 DEFINE_double(n, 5e-5, "simulated white noise N, rad/s/sqrt(Hz)");

@@ -35,6 +35,7 @@
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/hdf5.h"
 #include "trimlab/estimators/orientation_filter.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_string(filter_params, "", "FILTER.json with the filter parameters (defaults otherwise)");
 DEFINE_string(trials, "", "comma-separated trial name prefixes to run (all when empty)");
@@ -86,7 +87,7 @@ Errors Evaluate(const std::vector<Quat>& est, const std::vector<Quat>& ref,
     sh += heading * heading;
     si += incl * incl;
   }
-  const double n = static_cast<double>(e.size()), deg = 180.0 / M_PI;
+  const double n = static_cast<double>(e.size()), deg = trimlab::kDegPerRad;
   out.total = std::sqrt(st / n) * deg;
   out.heading = std::sqrt(sh / n) * deg;
   out.inclination = std::sqrt(si / n) * deg;
@@ -125,7 +126,7 @@ std::pair<double, double> SampleError(const Quat& est, const Quat& ref, double o
   const Quat undo(std::cos(-0.5 * offset), 0, 0, std::sin(-0.5 * offset));
   Quat d = Mul(undo, Mul(est, Conj(ref.normalized())).normalized());
   if (d[0] < 0) d = -d;
-  const double deg = 180.0 / M_PI;
+  const double deg = trimlab::kDegPerRad;
   return {2.0 * std::atan(d[3] / d[0]) * deg,
           2.0 * std::acos(std::min(1.0, std::sqrt(d[0] * d[0] + d[3] * d[3]))) * deg};
 }
@@ -183,7 +184,7 @@ Track Run(const trimlab::Capture& cap, const trimlab::OrientationFilterParams<do
     const trimlab::Status s = trimlab::calib::SmoothOrientation<T>(
         in, pt, options, [&](const trimlab::calib::SmoothedSample<T>& x) {
           const size_t i = x.index;
-          const double deg = 180.0 / M_PI;
+          const double deg = trimlab::kDegPerRad;
           out.offline[i] = x.smoothed.q_earth_sensor.template cast<double>();
           out.inner_forward[i] = x.forward.q_earth_sensor.template cast<double>();
           out.backward[i] = x.backward.q_earth_sensor.template cast<double>();

@@ -27,6 +27,7 @@
 
 #include "estimators/orientation_motion.h"
 #include "trimlab/estimators/orientation_filter.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_int32(runs, 200, "Monte Carlo runs");
 DEFINE_double(duration, 60.0, "seconds per run");
@@ -41,7 +42,7 @@ using trimlab_test::MotionConfig;
 using trimlab_test::MotionGenerator;
 using trimlab_test::Sample;
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = trimlab::kRadPerDeg;
 
 trimlab::OrientationFilterParams<double> MatchedParams(const MotionConfig& c) {
   trimlab::OrientationFilterParams<double> p;

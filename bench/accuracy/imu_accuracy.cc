@@ -27,10 +27,11 @@
 
 #include "trimlab/calib/imu_calibration.h"
 #include "trimlab/datasets/sim/simulator.h"
+#include "trimlab/estimators/types.h"
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = kPi / 180.0;
 
 using Vec3 = Eigen::Vector3d;

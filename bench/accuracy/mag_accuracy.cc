@@ -27,6 +27,7 @@
 
 #include "trimlab/calib/mag_calibration.h"
 #include "trimlab/estimators/mag_model.h"
+#include "trimlab/estimators/types.h"
 
 namespace {
 
@@ -36,7 +37,7 @@ using trimlab::calib::MagModel;
 using trimlab::calib::MagParams;
 using trimlab::calib::MagRefineOptions;
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kSigma = 0.3;
 
 struct Device {

@@ -30,6 +30,7 @@
 #include "trimlab/datasets/hdf5.h"
 #include "trimlab/datasets/sim/simulator.h"
 #include "trimlab/estimators/virtual_gyro.h"
+#include "trimlab/estimators/types.h"
 
 DEFINE_string(trials, "", "comma-separated trial name prefixes to run (all when empty)");
 DEFINE_double(slow_max_rad_s, 1.0, "slow motion: reference rate at most this (rad/s)");
@@ -38,7 +39,7 @@ DEFINE_int32(sim_seeds, 3, "simulated captures per variant");
 namespace {
 
 using Vec3 = Eigen::Vector3d;
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 struct Series {
   std::vector<Vec3> rate;

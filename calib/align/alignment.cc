@@ -17,11 +17,12 @@
 #include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/rotations.h"
 #include "trimlab/problems/wahba.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 constexpr double kRad = kPi / 180.0;
 
@@ -509,22 +510,6 @@ nlohmann::json ChecksJson(const Checks& checks) {
   return a;
 }
 
-// The report's opening: the verdict, then every check with value, limit and margin. (A static
-// helper until the report module has a shared checks section.)
-void AddVerdictAndChecks(const PipelineResult& r, Report* report) {
-  report->AddSummary("verdict", r.passed() ? "passed the quality checks" : "FAILED the quality checks");
-  Table t;
-  t.title = "Quality checks";
-  t.headers = {"check", "value", "limit", "margin", "result"};
-  for (const Check& c : r.checks.items()) {
-    t.rows.push_back({c.name, FormatCheckValue(c.value, c.unit),
-                      (c.sense == Check::Sense::kAtMost ? "<= " : ">= ") +
-                          FormatCheckValue(c.limit, c.unit),
-                      FormatCheckValue(c.margin(), c.unit), c.passed ? "passed" : "FAILED"});
-  }
-  report->AddTable(std::move(t));
-}
-
 void AddRotationAndResiduals(const AlignResult& r, Report* report_ptr) {
   Report& report = *report_ptr;
   report.AddSection("Rotation sensor -> product");
@@ -662,7 +647,6 @@ Report BuildAlignReport(const std::string& capture_name, const std::string& pose
   if (r.field_pairs > 0) report.AddSummary("largest field residual", r.max_field_residual_deg, "deg", 3);
   report.AddSummary("chi2 / dof", r.variance_factor, "", 3);
   for (const auto& n : r.notes) report.AddNote(n);
-  for (const auto& f : r.checks.Failures()) report.AddWarning(f);
   AddRotationAndResiduals(r, &report);
   AddPoseTable(r, &report);
   return report;

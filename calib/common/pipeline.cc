@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "ceres_loss.h"
+#include "trimlab/calib/report_checks.h"
 #include "trimlab/calib/robust_loss.h"
 
 namespace trimlab::calib {
@@ -87,6 +88,15 @@ Status GateStatus(const PipelineResult& result, const std::string& what) {
 }
 
 int GateExitCode(const PipelineResult& result) { return result.passed() ? 0 : 1; }
+
+void AddVerdictAndChecks(const PipelineResult& result, Report* report) {
+  std::vector<ReportCheck> rows;
+  for (const Check& c : result.checks.items()) {
+    rows.push_back({c.name, c.value, c.limit, c.sense == Check::Sense::kAtMost, c.unit, c.passed,
+                    c.hint});
+  }
+  AddChecksSection(report, rows);
+}
 
 const char* RobustLossName(RobustLoss::Kind kind) {
   switch (kind) {

@@ -7,11 +7,12 @@
 #include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/ecompass.h"
 #include "trimlab/estimators/virtual_gyro.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
+constexpr double kDeg = trimlab::kDegPerRad;
 
 // The Euler order of the eCompass angles, from the runtime header: "zxy".
 std::string OrderTag() {

@@ -6,11 +6,12 @@
 #include "trimlab/calib/orientation_smoother.h"
 #include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/altimeter.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
+constexpr double kDeg = trimlab::kDegPerRad;
 
 // The per-sample estimates, column by column.
 class Columns {

@@ -18,13 +18,14 @@
 #include "imu_internal.h"
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
 using namespace imu_internal;  // NOLINT: this file is the pipeline of those pieces
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = trimlab::kRadPerDeg;
 // Chi-square, 3 degrees of freedom, upper 0.1 %: the likelihood-ratio threshold for adding the
 // quadratic temperature terms of one sensor (3 coefficients).
 constexpr double kChi2Dof3P001 = 16.266;

@@ -11,6 +11,7 @@
 
 #include "imu_internal.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib::imu_internal {
 namespace {
@@ -127,7 +128,7 @@ bool FitFixtureLinear(const std::vector<Eigen::Vector3d>& means,
 double GyroScaleGuess(const std::vector<Eigen::Vector3d>& raw_rotation,
                       const std::vector<Eigen::Vector3d>& u_from,
                       const std::vector<Eigen::Vector3d>& u_to) {
-  constexpr double kMinTurn = 20.0 * M_PI / 180.0;
+  constexpr double kMinTurn = 20.0 * trimlab::kRadPerDeg;
   std::vector<double> ratios;
   for (std::size_t i = 0; i < raw_rotation.size(); ++i) {
     const double turn = std::acos(std::clamp(u_from[i].dot(u_to[i]), -1.0, 1.0));

@@ -24,22 +24,6 @@ void MatrixRows(const char* sensor, const SensorTrim<double>& trim, Table* t) {
   }
 }
 
-// The report's opening: the verdict, then every check with value, limit and margin. (A static
-// helper until the report module has a shared checks section.)
-void AddVerdictAndChecks(const PipelineResult& r, Report* report) {
-  report->AddSummary("verdict", r.passed() ? "passed the quality checks" : "FAILED the quality checks");
-  Table t;
-  t.title = "Quality checks";
-  t.headers = {"check", "value", "limit", "margin", "result"};
-  for (const Check& c : r.checks.items()) {
-    t.rows.push_back({c.name, FormatCheckValue(c.value, c.unit),
-                      (c.sense == Check::Sense::kAtMost ? "<= " : ">= ") +
-                          FormatCheckValue(c.limit, c.unit),
-                      FormatCheckValue(c.margin(), c.unit), c.passed ? "passed" : "FAILED"});
-  }
-  report->AddTable(std::move(t));
-}
-
 void AddSummaries(const Capture& capture, const ImuCalibrationResult& r, Report* report) {
   report->AddSummary("samples", std::to_string(capture.num_samples()));
   report->AddSummary("sample rate", r.sample_rate_hz, "Hz", 5);
@@ -68,7 +52,6 @@ void AddSummaries(const Capture& capture, const ImuCalibrationResult& r, Report*
                                          F(r.temp_ref_c, 4) + " degC");
   }
   report->AddSummary("time", r.elapsed_ms, "ms", 4);
-  for (const auto& f : r.checks.Failures()) report->AddWarning("gate: " + f);
   for (const auto& w : r.warnings) report->AddWarning(w);
   for (const auto& n : r.notes) report->AddNote(n);
 }

@@ -10,11 +10,12 @@
 #include "mag_internal.h"
 #include "trimlab/calib/static_detector.h"
 #include "trimlab/problems/mag_accel_dip.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib::internal {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 
 struct RestPose {

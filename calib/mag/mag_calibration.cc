@@ -13,11 +13,12 @@
 
 #include "mag_internal.h"
 #include "trimlab/estimators/mag_model.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 
 std::string Num(double v, int digits = 3) {

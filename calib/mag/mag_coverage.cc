@@ -3,11 +3,12 @@
 #include <cmath>
 
 #include "trimlab/calib/mag_calibration.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 // Points spread evenly over the sphere (golden-angle spiral).
 Eigen::Vector3d Fibonacci(int k, int count) {

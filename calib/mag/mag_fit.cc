@@ -12,11 +12,12 @@
 #include "mag_internal.h"
 #include "trimlab/calib/mag_calibration.h"
 #include "trimlab/estimators/mag_model.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 using Mask = std::vector<uint8_t>;
 

@@ -10,11 +10,12 @@
 
 #include "trimlab/calib/report_checks.h"
 #include "trimlab/estimators/mag_model.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 const char* const kAxis[3] = {"x", "y", "z"};
 
@@ -284,16 +285,6 @@ void AddTrimAndNotes(const MagResult& r, const std::string& in_u, const std::str
 
 }
 
-// The contract's checks in the report module's plain form.
-std::vector<ReportCheck> ReportChecksOf(const Checks& checks) {
-  std::vector<ReportCheck> out;
-  for (const Check& c : checks.items()) {
-    out.push_back({c.name, c.value, c.limit, c.sense == Check::Sense::kAtMost, c.unit, c.passed,
-                   c.hint});
-  }
-  return out;
-}
-
 }  // namespace
 
 Report BuildMagReport(const Capture& capture, const MagResult& r) {
@@ -302,7 +293,7 @@ Report BuildMagReport(const Capture& capture, const MagResult& r) {
   const std::string in_u = Units(r.input_units);
   const std::string out_u = Units(r.output_units);
 
-  AddChecksSection(&report, ReportChecksOf(r.checks));
+  AddVerdictAndChecks(r, &report);
   AddSummaryLines(r, in_u, out_u, &report);
   AddTrimAndNotes(r, in_u, out_u, &report);
   const Readings readings = SplitReadings(capture, r);

@@ -14,6 +14,7 @@
 #include <Eigen/SVD>
 
 #include "trimlab/calib/trim_export.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
@@ -23,7 +24,7 @@ using Mat3 = Eigen::Matrix3d;
 using Vec3 = Eigen::Vector3d;
 
 constexpr double kStandardGravity = 9.80665;  // m/s^2 per g
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kRadToDeg = 180.0 / kPi;
 // A representation error below this (relative, in the operator norm) counts as exact: it is
 // far below float precision (6e-8), so converted values are the same floats on the device.

@@ -5,11 +5,12 @@
 #include <string>
 
 #include "trimlab/calib/allan.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 // The standard normal quantile: bisection on the complementary error function (the band needs a
 // few digits, and this needs no table).

@@ -14,19 +14,6 @@ const char* const kTermLabel[kAllanTerms] = {"quantisation Q", "white noise N",
                                              "bias instability B", "rate random walk K",
                                              "rate ramp R"};
 
-void AddChecksTable(const AllanResult& r, Report* report) {
-  Table t;
-  t.title = "Checks";
-  t.headers = {"check", "value", "limit", "outcome", "what to do when it fails"};
-  for (const Check& c : r.checks.items()) {
-    t.rows.push_back({c.name, FormatCheckValue(c.value, c.unit),
-                      std::string(c.sense == Check::Sense::kAtMost ? "<= " : ">= ") +
-                          FormatCheckValue(c.limit, c.unit),
-                      c.passed ? "passed" : "FAILED", c.passed ? "" : c.hint});
-  }
-  report->AddTable(std::move(t));
-}
-
 void AddTermsTable(const AllanSensor& s, const std::string& name, Report* report) {
   Table t;
   t.title = name + ": fitted terms (1 sigma)";
@@ -98,19 +85,12 @@ void AddSensor(const AllanSensor& s, const std::string& name, double confidence,
 Report BuildAllanReport(const Capture& capture, const AllanResult& r) {
   Report report("Allan variance noise identification");
   report.SetSubtitle(capture.source);
-  report.AddSummary("result", r.passed() ? "passed the quality checks"
-                                         : "FAILED the quality checks");
+  AddVerdictAndChecks(r, &report);
   report.AddSummary("samples", std::to_string(r.samples));
   report.AddSummary("sample rate", r.sample_rate_hz, "Hz", 6);
   report.AddSummary("duration", r.duration_s, "s", 6);
   report.AddSummary("taus per octave", std::to_string(r.taus_per_octave));
-  for (const std::string& f : r.checks.Failures()) report.AddWarning("check failed: " + f);
   for (const std::string& n : r.notes) report.AddNote(n);
-  report.AddSection("Verdict and checks");
-  report.AddParagraph(r.passed() ? "Every check passed: the supported terms below are determined "
-                                   "within the stated uncertainties."
-                                 : "At least one check failed (see the table).");
-  AddChecksTable(r, &report);
   AddSensor(r.gyroscope, "Gyroscope", r.confidence, &report);
   AddSensor(r.accelerometer, "Accelerometer", r.confidence, &report);
   return report;

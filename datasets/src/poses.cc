@@ -13,6 +13,7 @@
 #include "trimlab/datasets/atomic_file.h"
 #include "trimlab/datasets/capture.h"
 #include "trimlab/datasets/csv.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::datasets {
 namespace {
@@ -106,7 +107,7 @@ Status ParseRow(const Capture& table, std::size_t i, bool interval, bool field,
   p->has_field = m.norm() > 0;
   if (!p->has_field) return Status::Ok();
   p->field = m.normalized();
-  constexpr double kOneDegree = 3.14159265358979323846 / 180.0;
+  constexpr double kOneDegree = trimlab::kRadPerDeg;
   if (p->field.cross(p->up).norm() < std::sin(kOneDegree)) {
     return Status::InvalidInput(where +
                                 ": the field direction mx,my,mz is parallel to the up direction "

@@ -13,13 +13,14 @@
 
 #include "trimlab/datasets/sim/simulator.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
 using datasets::ParsePosesCsv;
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 
 Eigen::Vector3d RandomUnit(std::mt19937_64* rng) {

@@ -2,6 +2,7 @@
 // and Gauss-Markov bias made here from seeded streams; the estimator against a direct sum; the
 // EDF and chi-square pieces against known values; bad captures refused.
 #include "trimlab/calib/allan.h"
+#include "trimlab/estimators/types.h"
 
 #include <gtest/gtest.h>
 
@@ -13,7 +14,7 @@
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 std::vector<double> WhiteNoise(size_t n, double density, double rate_hz, uint64_t seed) {
   std::mt19937_64 rng(seed);

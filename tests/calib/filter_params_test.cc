@@ -11,6 +11,7 @@
 
 #include "trimlab/datasets/atomic_file.h"
 #include "common/temp_dir.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
@@ -37,7 +38,7 @@ TEST(FilterParams, UnitsNumbersAndDefaults) {
                "gyro_noise_density": {"value": 0.001, "unit": "rad/s/sqrt(Hz)"}}})js");
   OrientationFilterParams<double> p;
   ASSERT_TRUE(FilterParamsFromJson(j, "f.json", &p).ok());
-  EXPECT_NEAR(p.mag_dip_threshold, 15.0 * M_PI / 180.0, 1e-15);
+  EXPECT_NEAR(p.mag_dip_threshold, 15.0 * trimlab::kRadPerDeg, 1e-15);
   EXPECT_EQ(p.accel_noise, 0.4);
   EXPECT_EQ(p.gyro_noise_density, 0.001);
   EXPECT_EQ(p.mag_noise, OrientationFilterParams<double>().mag_noise);  // untouched default

@@ -17,11 +17,12 @@
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/sim/simulator.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = kPi / 180.0;
 constexpr double kG = 9.80665;
 // Per-sample noise of the imu-* scenarios (docs/simulator.md): accelerometer and gyroscope.
@@ -602,7 +603,9 @@ TEST(ImuCalibration, GateRejectsImplausibleScale) {
   ASSERT_NE(checks, std::string::npos);
   EXPECT_LT(checks, html.find("Static intervals"));
   EXPECT_NE(html.find("accelerometer_scale_x_error_percent"), std::string::npos);
-  EXPECT_NE(html.find("FAILED the quality checks"), std::string::npos);
+  const std::string verdict = "FAILED " + std::to_string(r.checks.Failures().size()) + " of " +
+                              std::to_string(r.checks.items().size()) + " quality checks";
+  EXPECT_NE(html.find(verdict), std::string::npos);
   // The trim sections are there for --force to write.
   const nlohmann::json sections = ImuTrimSections(r, ImuCalibrationOptions());
   EXPECT_TRUE(sections.contains("accelerometer"));

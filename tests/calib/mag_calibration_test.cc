@@ -18,11 +18,12 @@
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/sim/simulator.h"
 #include "common/temp_dir.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
+constexpr double kDeg = trimlab::kDegPerRad;
 constexpr double kNoise = 0.3;  // uT per sample in the mag-* scenarios
 
 Capture Simulate(const std::string& scenario, uint64_t seed, sim::SimTruth* truth,
@@ -73,7 +74,7 @@ std::vector<Eigen::Vector3d> EllipsoidPoints(const MagParams& truth, int n, doub
   const Eigen::Matrix3d w_inv = truth.matrix.inverse();
   while (static_cast<int>(out.size()) < n) {
     const double z = zmin + (1 - zmin) * uni(*rng);
-    const double phi = 2 * 3.14159265358979323846 * uni(*rng);
+    const double phi = 2 * trimlab::kPi * uni(*rng);
     const double r = std::sqrt(std::max(0.0, 1 - z * z));
     const Eigen::Vector3d u(r * std::cos(phi), r * std::sin(phi), z);
     out.push_back(truth.offset + truth.field * (w_inv * u) +

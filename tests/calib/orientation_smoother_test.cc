@@ -18,11 +18,12 @@
 #include "trimlab/datasets/sim/motion.h"
 #include "trimlab/datasets/sim/simulator.h"
 #include "trimlab/estimators/altimeter.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = trimlab::kRadPerDeg;
 
 Eigen::Vector4d Q(const Eigen::Quaterniond& q) { return Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()); }
 Eigen::Vector4d Conj(const Eigen::Vector4d& q) { return Eigen::Vector4d(q[0], -q[1], -q[2], -q[3]); }

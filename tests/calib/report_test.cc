@@ -20,11 +20,12 @@
 
 #include "trimlab/datasets/atomic_file.h"
 #include "common/temp_dir.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 std::string ReadAll(const std::string& path) {
   std::ifstream in(path, std::ios::binary);

@@ -3,6 +3,7 @@
 // the same calibrated reading as trimlab. Round trips alone would miss a sign or a transpose
 // made the same way in both directions; the independent equations do not.
 #include "trimlab/calib/trim_convert.h"
+#include "trimlab/estimators/types.h"
 
 #include <gtest/gtest.h>
 
@@ -267,7 +268,7 @@ TEST(TrimConvert, FusionAppliesLikeFusionCalibration) {
   };
   const SensorTrim<double> mag = Sensor(t, "magnetometer"), acc = Sensor(t, "accelerometer"),
                            gyr = Sensor(t, "gyroscope");
-  const double deg = 180.0 / 3.14159265358979323846;
+  const double deg = trimlab::kDegPerRad;
   for (const Vec3& raw : RawSamples()) {
     // FusionCalibrationInertial: misalignment * ((uncalibrated - offset) .* sensitivity).
     const Vec3 g = mat("gyroscopeMisalignment") *

@@ -17,6 +17,7 @@
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/atomic_file.h"
 #include "common/temp_dir.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::calib {
 namespace {
@@ -224,7 +225,7 @@ TEST(TrimFilter, SetFromFilterJsonIsReproducible) {
   ParamsD p;
   ASSERT_TRUE(FilterParamsFromTrim(a, "T", &present, &p).ok());
   EXPECT_EQ(p.accel_noise, 0.45);
-  EXPECT_DOUBLE_EQ(p.mag_dip_threshold, 12.0 * M_PI / 180.0);
+  EXPECT_DOUBLE_EQ(p.mag_dip_threshold, 12.0 * trimlab::kRadPerDeg);
   EXPECT_EQ(p.mag_noise, ParamsD().mag_noise);  // not in FILTER.json: the default
   EXPECT_EQ(a[kFilterSectionKey]["provenance"]["source"], path);
   // Merging the same values again says nothing.

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "orientation_motion.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab {
 namespace {
@@ -19,7 +20,7 @@ using trimlab_test::MotionConfig;
 using trimlab_test::MotionGenerator;
 using trimlab_test::Sample;
 
-constexpr double kDeg = M_PI / 180.0;
+constexpr double kDeg = trimlab::kRadPerDeg;
 
 // Parameters matched to the generator's noise (white noise, no linear acceleration): the filter's
 // model is then exact, apart from the accelerometer low-pass (off here).

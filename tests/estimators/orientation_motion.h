@@ -13,6 +13,7 @@
 #include <random>
 
 #include <Eigen/Core>
+#include "trimlab/estimators/types.h"
 
 namespace trimlab_test {
 
@@ -74,16 +75,16 @@ inline Eigen::Vector3d ErrorEarth(const Eigen::Vector4d& q_est, const Eigen::Vec
   return e.tail<3>() * (2.0 * std::atan2(s, e[0]) / s);
 }
 inline double AngleDeg(const Eigen::Vector4d& a, const Eigen::Vector4d& b) {
-  return ErrorEarth(a, b).norm() * 180.0 / M_PI;
+  return ErrorEarth(a, b).norm() * trimlab::kDegPerRad;
 }
 // Heading and inclination parts of the earth-frame error (deg), as in bench/broad_eval.cc.
 inline double HeadingErrorDeg(const Eigen::Vector4d& q_est, const Eigen::Vector4d& q_true) {
   Eigen::Vector4d e = QMul(q_est, QConj(q_true));
-  return 2.0 * std::atan(std::abs(e[3] / e[0])) * 180.0 / M_PI;
+  return 2.0 * std::atan(std::abs(e[3] / e[0])) * trimlab::kDegPerRad;
 }
 inline double InclinationErrorDeg(const Eigen::Vector4d& q_est, const Eigen::Vector4d& q_true) {
   Eigen::Vector4d e = QMul(q_est, QConj(q_true));
-  return 2.0 * std::acos(std::min(1.0, std::sqrt(e[0] * e[0] + e[3] * e[3]))) * 180.0 / M_PI;
+  return 2.0 * std::acos(std::min(1.0, std::sqrt(e[0] * e[0] + e[3] * e[3]))) * trimlab::kDegPerRad;
 }
 
 // Quantile of the standard normal distribution: Newton's method on Phi(z) = p (erfc is exact to
@@ -92,7 +93,7 @@ inline double NormalQuantile(double p) {
   double z = 0.0;
   for (int i = 0; i < 60; ++i) {
     const double cdf = 0.5 * std::erfc(-z / std::sqrt(2.0));
-    const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2.0 * M_PI);
+    const double pdf = std::exp(-0.5 * z * z) / std::sqrt(2.0 * trimlab::kPi);
     const double step = (cdf - p) / pdf;
     z -= step;
     if (std::abs(step) < 1e-12) break;
@@ -116,7 +117,7 @@ class MotionGenerator {
     for (int k = 0; k < 3; ++k) {
       for (int a = 0; a < 3; ++a) {
         freq_[k][a] = 0.05 + 0.4 * u(rng_);
-        phase_[k][a] = 2 * M_PI * u(rng_);
+        phase_[k][a] = 2 * trimlab::kPi * u(rng_);
         lin_freq_[k][a] = 0.2 + 0.8 * u(rng_);
       }
     }
@@ -133,7 +134,7 @@ class MotionGenerator {
     const double ramp = std::min(1.0, (t - c_.rest_s) / 2.0);
     Eigen::Vector3d w = Eigen::Vector3d::Zero();
     for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) w[a] += c_.rate_amplitude / 3.0 * std::sin(2 * M_PI * freq_[k][a] * t + phase_[k][a]);
+      for (int a = 0; a < 3; ++a) w[a] += c_.rate_amplitude / 3.0 * std::sin(2 * trimlab::kPi * freq_[k][a] * t + phase_[k][a]);
     return ramp * w;
   }
 
@@ -155,11 +156,11 @@ class MotionGenerator {
     Eigen::Vector3d a_lin = Eigen::Vector3d::Zero();
     if (c_.linear_accel > 0 && t_ > c_.rest_s) {
       for (int a = 0; a < 3; ++a)
-        a_lin[a] = c_.linear_accel * std::sin(2 * M_PI * lin_freq_[0][a] * t_ + phase_[1][a]);
+        a_lin[a] = c_.linear_accel * std::sin(2 * trimlab::kPi * lin_freq_[0][a] * t_ + phase_[1][a]);
     }
     s.accel = r.transpose() * (a_lin + Eigen::Vector3d(0, 0, c_.gravity)) +
               c_.accel_noise_density * sq * Eigen::Vector3d(n(rng_), n(rng_), n(rng_));
-    const double dip = c_.dip_deg * M_PI / 180.0;
+    const double dip = c_.dip_deg * trimlab::kRadPerDeg;
     Eigen::Vector3d m_e(0, c_.field_ut * std::cos(dip), -c_.field_ut * std::sin(dip));
     if (t_ >= c_.disturbance_start && t_ < c_.disturbance_end) m_e += c_.disturbance_ut;
     s.mag = r.transpose() * m_e + c_.mag_noise_density * sq * Eigen::Vector3d(n(rng_), n(rng_), n(rng_));

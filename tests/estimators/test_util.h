@@ -6,10 +6,11 @@
 #include <random>
 
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab_test {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 // Uniformly distributed rotation (normalised 4-D Gaussian), canonical sign.
 template <typename Rng>

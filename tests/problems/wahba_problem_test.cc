@@ -14,11 +14,12 @@
 
 #include "trimlab/estimators/rotations.h"
 #include "trimlab/estimators/wahba.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::problems {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 Eigen::Vector3d RandomUnit(std::mt19937_64* rng) {
   std::normal_distribution<double> n01(0.0, 1.0);

@@ -13,11 +13,12 @@
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::testing {
 namespace {
 
-constexpr double kDeg = 180.0 / 3.14159265358979323846;
+constexpr double kDeg = trimlab::kDegPerRad;
 
 bool Exists(const std::string& path) {
   FILE* f = std::fopen(path.c_str(), "rb");

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_util.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::testing {
 namespace {
@@ -107,7 +108,7 @@ TEST(AllanCliTest, SimulatedStaticLogGivesTheSimulatorsNoise) {
 
 TEST(AllanCliTest, ConvertsCountsWithTheSensitivities) {
   // 131 counts per deg/s and 16384 counts per g, as an MPU-6050 at its finest ranges.
-  const double gyro_count = 3.14159265358979323846 / 180.0 / 131.0, accel_count = 9.80665 / 16384;
+  const double gyro_count = trimlab::kRadPerDeg / 131.0, accel_count = 9.80665 / 16384;
   const std::string cap = StaticLog("counts.csv", 30000, 3e-3, 2e-3, -1, 1.0);
   const std::string raw = TempPath("raw.csv");
   {

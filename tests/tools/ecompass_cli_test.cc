@@ -9,11 +9,12 @@
 #include "trimlab/calib/trim_file.h"
 #include "trimlab/datasets/csv.h"
 #include "trimlab/estimators/ecompass.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::testing {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 constexpr double kDeg = 180.0 / kPi;
 
 struct Case {

@@ -14,11 +14,12 @@
 #include "cli_util.h"
 #include "trimlab/datasets/csv.h"
 #include "trimlab/datasets/sim/simulator.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab::testing {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = trimlab::kRadPerDeg;
 
 // R_earth_sensor = Rz(yaw) Ry(pitch) Rx(roll), as quaternion [w, x, y, z].
 Eigen::Vector4d ZyxQuat(double yaw, double pitch, double roll) {

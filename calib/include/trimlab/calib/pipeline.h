@@ -14,7 +14,7 @@
 //   // The trim file section(s) of the result, keyed by section name ("magnetometer", ...).
 //   nlohmann::json <Name>TrimSections(const <Name>Result& result);
 //
-//   // The HTML report: opens with the verdict and the checks (ReportChecks below), then plots.
+//   // The HTML report: opens with AddVerdictAndChecks (below), then plots.
 //   Report Build<Name>Report(const Capture& capture, const <Name>Result& result);
 //
 // Tools then do the rest: parse flags into Options, load the capture (LoadCaptureWithTrim,
@@ -83,5 +83,10 @@ Status GateStatus(const PipelineResult& result, const std::string& what);
 int GateExitCode(const PipelineResult& result);
 // "value unit" with 4 significant digits, as reports and terminals print a check.
 std::string FormatCheckValue(double value, const std::string& unit);
+
+class Report;
+// Every report's opening (calib/report's AddChecksSection): the verdict, then one row per check
+// with value, limit, margin and, for a failed one, its hint.
+void AddVerdictAndChecks(const PipelineResult& result, Report* report);
 
 }  // namespace trimlab::calib

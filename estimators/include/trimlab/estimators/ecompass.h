@@ -38,6 +38,7 @@
 
 #include "trimlab/estimators/euler.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab {
 
@@ -58,7 +59,7 @@ struct EcompassAngles {
 namespace ecompass_internal {
 template <typename T>
 T WrapTwoPi(const T& angle) {
-  const T two_pi = T(2 * 3.14159265358979323846);
+  const T two_pi = T(2 * kPi);
   T a = angle;
   if (a < T(0)) a += two_pi;
   if (a >= two_pi) a -= two_pi;

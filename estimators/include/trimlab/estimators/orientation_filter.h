@@ -44,6 +44,7 @@
 
 #include "trimlab/estimators/orientation_filter_params.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab {
 
@@ -126,7 +127,7 @@ Q4<T> YawQuat(const T& angle) {
 
 template <typename T>
 T WrapPi(T a) {
-  const T pi = T(3.14159265358979323846);
+  const T pi = T(kPi);
   while (a > pi) a -= T(2) * pi;
   while (a < -pi) a += T(2) * pi;
   return a;

@@ -28,15 +28,9 @@
 #include <cmath>
 #include <limits>
 
-namespace trimlab {
+#include "trimlab/estimators/types.h"  // Vec3<T>, Mat3<T>, Quat<T>, kPi
 
-template <typename T>
-using Vec3 = Eigen::Matrix<T, 3, 1>;
-template <typename T>
-using Mat3 = Eigen::Matrix<T, 3, 3>;
-// [w, x, y, z], Hamilton.
-template <typename T>
-using Quat = Eigen::Matrix<T, 4, 1>;
+namespace trimlab {
 
 namespace rotations_internal {
 // |angle|^2 below which exp/log use their series (error of the truncated series < eps^1.5).

@@ -24,6 +24,7 @@
 
 #include "trimlab/estimators/ecompass.h"
 #include "trimlab/estimators/rotations.h"
+#include "trimlab/estimators/types.h"
 
 namespace trimlab {
 
@@ -109,7 +110,7 @@ class VirtualGyro {
   T Alpha(const T& dt) const {
     using std::exp;
     if (!(params_.cutoff_hz > T(0))) return T(1);
-    return T(1) - exp(-T(2 * 3.14159265358979323846) * params_.cutoff_hz * dt);
+    return T(1) - exp(-T(2 * kPi) * params_.cutoff_hz * dt);
   }
 
   bool Step(const Quat<T>& q, const T& dt, bool nominal) {

@@ -16,9 +16,11 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "trimlab/estimators/types.h"
+
 namespace trimlab::sim {
 
-inline constexpr double kPi = 3.14159265358979323846;
+using trimlab::kPi;
 
 // Stream ids. Never renumber: captures made with a given seed must stay the same.
 enum class StreamId : uint64_t {
