@@ -52,6 +52,10 @@ if(TRIMLAB_BUILD_TESTS)
   set(D ${TRIMLAB_DATASETS_DIR})
   trimlab_accuracy_test(NAME filter_consistency PROGRAM bench_filter_consistency ARGS --runs 200)
   trimlab_accuracy_test(NAME broad_filters PROGRAM bench_broad_eval DATA broad ARGS ${D}/broad)
+  # The magnetometer's outlier goal (robust fit within 1.5x the bound) is not met on hemispheres of
+  # 60 samples (docs/mag-calibration.md); the entry checks the ML goal, the program checks both.
+  trimlab_accuracy_test(NAME mag_crb PROGRAM bench_mag_accuracy ARGS --trials 300 --nooutliers)
+  trimlab_accuracy_test(NAME imu_crb PROGRAM bench_imu_accuracy ARGS --runs 50)
   # Allan variance: a reduced simulated run (one 2 h log at 100 Hz), and a real 7.5 min static log.
   trimlab_accuracy_test(NAME allan PROGRAM bench_allan_accuracy ARGS --cases 2@100)
   trimlab_accuracy_test(NAME allan_mpu6050 PROGRAM bench_allan_accuracy DATA imucalibration_mpu6050

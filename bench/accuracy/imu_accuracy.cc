@@ -268,6 +268,7 @@ int main(int argc, char** argv) {
   int runs = 100;
   std::vector<int> pose_counts = {36, 14};
   uint64_t seed0 = 1;
+  double worst = 0;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--runs") {
@@ -359,7 +360,11 @@ int main(int argc, char** argv) {
       if (tk > 0) std::snprintf(tks, sizeof(tks), "%.3g", tk);
       std::printf("  %-20s %10.3g %10.3g %8.2f %12s %14.2f   %s\n", fig.name, rms, crb, rms / crb,
                   tks, sig / rms, fig.unit);
+      worst = std::max(worst, rms / crb);
     }
   }
-  return 0;
+  // Goal: every figure within 1.3x its Cramer-Rao bound.
+  const bool met = worst <= 1.3;
+  std::printf("\nworst ratio to the bound %.2f (goal <= 1.3): %s\n", worst, met ? "met" : "NOT met");
+  return met ? 0 : 1;
 }

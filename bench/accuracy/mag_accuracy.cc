@@ -21,6 +21,8 @@
 #include <string>
 #include <vector>
 
+#include <gflags/gflags.h>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
@@ -28,6 +30,10 @@
 #include "trimlab/calib/mag_calibration.h"
 #include "trimlab/estimators/mag_model.h"
 #include "trimlab/estimators/types.h"
+
+DEFINE_int32(trials, 300, "Monte Carlo trials per case");
+DEFINE_uint64(seed, 2024, "random seed");
+DEFINE_bool(outliers, true, "also run the 5 % outlier cases and their goal");
 
 namespace {
 
@@ -181,9 +187,19 @@ const char* CoverageName(double cap) {
 
 }  // namespace
 
+// Goals: the ML fit within 10 % of the bound without outliers (Monte Carlo spread at 300 trials
+// is about +-4 %), and the robust fit within 1.5x the outlier-free bound with 5 % outliers.
+constexpr double kMlGoal = 1.1, kRobustGoal = 1.5;
+
 int main(int argc, char** argv) {
-  const int trials = argc > 1 ? std::atoi(argv[1]) : 300;
-  const unsigned long long seed = argc > 2 ? std::strtoull(argv[2], nullptr, 10) : 2024;
+  gflags::SetUsageMessage("bench_mag_accuracy [--trials 300] [--seed 2024] [--nooutliers]");
+  gflags::ParseCommandLineFlags(&argc, &argv, true);
+  if (argc > 1 || FLAGS_trials < 1) {
+    std::fprintf(stderr, "usage: bench_mag_accuracy [--trials N] [--seed S] [--nooutliers]\n");
+    return 2;
+  }
+  const int trials = FLAGS_trials;
+  const unsigned long long seed = FLAGS_seed;
   std::mt19937_64 rng(seed);
   std::printf("Magnetometer ellipsoid fit vs the Cramer-Rao bound: %d trials per case, sigma %.1f uT\n",
               trials, kSigma);
@@ -204,7 +220,10 @@ int main(int argc, char** argv) {
       std::fflush(stdout);
     }
   }
-  std::printf("\nworst ML ratio %.3f (goal <= 1.1)\n", worst_ml);
+  const bool ml_met = worst_ml <= kMlGoal;
+  std::printf("\nworst ML ratio %.3f (goal <= %.1f): %s\n", worst_ml, kMlGoal,
+              ml_met ? "met" : "NOT met");
+  if (!FLAGS_outliers) return ml_met ? 0 : 1;
 
   std::printf("\n5 %% outliers (spikes 15-60 uT): RMSE / outlier-free CRB; Cauchy (default), Huber, closed form\n");
   std::printf("%-15s %5s | %7s %7s %7s | %7s %7s %7s\n", "coverage", "N", "V cau", "V hub", "V alg",
@@ -221,6 +240,8 @@ int main(int argc, char** argv) {
       std::fflush(stdout);
     }
   }
-  std::printf("\nworst robust (Cauchy) ratio %.3f (goal <= 1.5)\n", worst_robust);
-  return 0;
+  const bool robust_met = worst_robust <= kRobustGoal;
+  std::printf("\nworst robust (Cauchy) ratio %.3f (goal <= %.1f): %s\n", worst_robust, kRobustGoal,
+              robust_met ? "met" : "NOT met");
+  return ml_met && robust_met ? 0 : 1;
 }
