@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Installs trimlab's build and test dependencies from Debian packages.
 # Idempotent: packages already present are skipped; apt-get runs only when something is missing.
-# Usage: scripts/install-deps.sh [--all]   (--all adds the cross-compile, fuzzing and browser tools CI uses)
+# Usage: scripts/install-deps.sh [--tests | --all]
+#   (none)   what the build and the demo need
+#   --tests  also the compilers the test suite runs on exported C headers (C99, Cortex-M)
+#   --all    also qemu, fuzzing, sanitizer and browser tools for the firmware, fuzz and report checks
 set -euo pipefail
 
 packages=(
@@ -9,9 +12,12 @@ packages=(
   libeigen3-dev libceres-dev libsuitesparse-dev libgflags-dev libgoogle-glog-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libhdf5-dev
 )
+if [[ "${1:-}" == "--tests" || "${1:-}" == "--all" ]]; then
+  packages+=(gcc-arm-none-eabi libnewlib-arm-none-eabi)
+fi
 if [[ "${1:-}" == "--all" ]]; then
-  packages+=(valgrind gcc-arm-none-eabi libstdc++-arm-none-eabi-newlib qemu-system-arm
-             clang-14 libclang-rt-14-dev chromium)
+  packages+=(valgrind libstdc++-arm-none-eabi-newlib qemu-system-arm clang-14 libclang-rt-14-dev
+             chromium)
 fi
 
 missing=()

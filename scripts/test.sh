@@ -5,7 +5,7 @@
 # `ctest -L accuracy` in build/, not here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/install-deps.sh
+scripts/install-deps.sh --tests
 scripts/build.sh build Release
 cd build
 jobs=${TRIMLAB_JOBS:-$(nproc)}

@@ -216,7 +216,7 @@ TEST_F(CHeaderCompiles, ForCortexMWithArmNoneEabiGcc) {
   if (!Have("arm-none-eabi-gcc")) {
     FAIL() << "arm-none-eabi-gcc not found: this check compiles the exported C header for a "
               "Cortex-M as firmware does; install the cross compiler with "
-              "scripts/install-deps.sh --all (Debian gcc-arm-none-eabi)";
+              "scripts/install-deps.sh --tests (Debian gcc-arm-none-eabi)";
   }
   const std::string source = ExportHeadersAndProgram("c");
   Compile("arm-none-eabi-gcc",
