@@ -8,9 +8,6 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
-#include <ceres/loss_function.h>
-
-#include "ceres_loss.h"
 #include "mag_internal.h"
 #include "trimlab/estimators/mag_model.h"
 #include "trimlab/problems/mag_ellipsoid.h"
@@ -20,49 +17,166 @@ namespace {
 
 constexpr double kDefaultLossScale = 3.0;  // sigmas, when the loss leaves it to the pipeline
 
-// Samples are summed into H a block at a time: the block's Jacobian columns and their weighted
-// copies, then one small matrix product (no per-sample outer product, nothing kept beyond the
-// block).
+// Samples are taken a block at a time into local arrays, one per coordinate and one per Jacobian
+// entry (structure of arrays), so that each step below is a plain loop over the block's samples
+// that the compiler vectorises; H is then one triangular matrix product per block.
+constexpr double kLn2 = 0.6931471805599453094172321;
 constexpr int kBlock = 128;
-using Block = Eigen::Matrix<double, 10, kBlock>;
+using BlockRows = Eigen::Matrix<double, 10, kBlock, Eigen::RowMajor>;
 
-struct BlockSums {
-  Block j = Block::Zero();   // dx_i/dparams, one column per sample
-  Block jw = Block::Zero();  // omega_i dx_i/dparams
-  Eigen::Matrix<double, kBlock, 1> gx = Eigen::Matrix<double, kBlock, 1>::Zero();  // rho' x
-  int fill = 0;
+struct Block {
+  double x[3][kBlock];  // raw - V
+  double rho[kBlock];   // |W a|
+  double zeta[kBlock];  // |W W a|
+  double r[kBlock];     // distance
+  double e[kBlock];     // whitened residual (0 for skipped samples)
+  double d[kBlock];     // rho'(s)
+  double omega[kBlock];
+  BlockRows j;          // dx_i/dparams, one column per sample
+  BlockRows jw;         // omega_i dx_i/dparams
+};
 
-  void Flush(bool hessian, MagNormalEquations* ne) {
-    if (fill == 0) return;
-    for (int c = fill; c < kBlock; ++c) {
-      j.col(c).setZero();
-      jw.col(c).setZero();
-      gx(c) = 0;
-    }
-    if (hessian) ne->h.noalias() += jw * j.transpose();
-    ne->g.noalias() += j * gx;
-    fill = 0;
+// Kernel-side loss sums: the plain part of the cost, and for Cauchy the product of the factors
+// 1 + s/c^2 kept as mantissa and binary exponent (log taken once, at the end) plus the part of
+// each s/c^2 that rounding 1 + s/c^2 lost (which is all of it for tiny residuals).
+struct CostSum {
+  double plain = 0;
+  double mantissa = 1;
+  long exponent = 0;
+  double lost = 0;
+  double Total(const MagLoss& loss) const {
+    if (loss.kind != RobustLoss::Kind::kCauchy) return plain;
+    return plain + loss.b * (std::log(mantissa) + static_cast<double>(exponent) * kLn2 + lost);
   }
 };
 
-// rho(s), rho'(s) and the curvature weight of one squared residual.
-struct LossTerms {
-  double rho = 0, d_rho = 1, omega = 1;
+// y = W a and z = W y of sample i of the block.
+struct Images {
+  double y0, y1, y2, z0, z1, z2;
 };
-LossTerms Loss(const ceres::LossFunction* loss, double s) {
-  LossTerms t;
-  if (loss == nullptr) {
-    t.rho = s;
-    return t;
+inline Images ImagesOf(const double* w, const Block& k, int i) {
+  const double a0 = k.x[0][i], a1 = k.x[1][i], a2 = k.x[2][i];
+  Images m;
+  m.y0 = w[0] * a0 + w[1] * a1 + w[2] * a2;
+  m.y1 = w[1] * a0 + w[3] * a1 + w[4] * a2;
+  m.y2 = w[2] * a0 + w[4] * a1 + w[5] * a2;
+  m.z0 = w[0] * m.y0 + w[1] * m.y1 + w[2] * m.y2;
+  m.z1 = w[1] * m.y0 + w[3] * m.y1 + w[4] * m.y2;
+  m.z2 = w[2] * m.y0 + w[4] * m.y1 + w[5] * m.y2;
+  return m;
+}
+
+// Distances (and with kJacobian the 10 ambient derivatives) of samples [0, m) of the block: the
+// arithmetic of problems::MagEllipsoidDistanceJacobian, one sample per lane. The square roots have
+// a loop of their own: std::sqrt keeps a branch (errno for negative arguments) that would leave
+// the whole loop scalar; the loops around it vectorise.
+template <bool kJacobian>
+void BlockDistances(const double* w, double field, int m, Block* k) {
+  for (int i = 0; i < m; ++i) {
+    const Images g = ImagesOf(w, *k, i);
+    k->rho[i] = g.y0 * g.y0 + g.y1 * g.y1 + g.y2 * g.y2;
+    k->zeta[i] = g.z0 * g.z0 + g.z1 * g.z1 + g.z2 * g.z2;
   }
-  double rho[3];
-  loss->Evaluate(s, rho);
-  t.rho = rho[0];
-  t.d_rho = rho[1];
-  // Positive beyond rounding (Huber's is exactly 0 outside its corner, computed as ~1e-17).
-  const double curved = rho[1] + 2.0 * s * rho[2];
-  t.omega = curved > 1e-9 * rho[1] ? curved : rho[1];
-  return t;
+  for (int i = 0; i < m; ++i) {
+    k->rho[i] = std::sqrt(k->rho[i]);
+    k->zeta[i] = std::sqrt(k->zeta[i]);
+  }
+  for (int i = 0; i < m; ++i) {
+    const Images g = ImagesOf(w, *k, i);
+    const double rho = k->rho[i];
+    const bool ok = k->zeta[i] > 0;  // a reading at the centre: r = -B, dr/dB = -1, the rest 0
+    const double s = ok ? 1.0 : 0.0;
+    const double zeta = ok ? k->zeta[i] : 1.0;
+    const double zz = zeta * zeta;
+    const double r = (rho - field) * rho / zeta;
+    k->r[i] = s * r + (s - 1.0) * field;
+    if (!kJacobian) continue;
+    // Divisions by safe denominators, results masked by multiplication: under -ftrapping-math
+    // a division the compiler sinks into one arm of a select leaves the loop scalar.
+    const double rho_pos = rho > 0 ? 1.0 : 0.0;
+    const double c_rho = rho_pos * ((2.0 * rho - field) / (zeta * (rho > 0 ? rho : 1.0)));
+    const double c_zeta = -r / zz;
+    const double d_field = -rho / zeta;  // 0 at the centre (rho = 0 there)
+    const double u0 = w[0] * g.z0 + w[1] * g.z1 + w[2] * g.z2;
+    const double u1 = w[1] * g.z0 + w[3] * g.z1 + w[4] * g.z2;
+    const double u2 = w[2] * g.z0 + w[4] * g.z1 + w[5] * g.z2;
+    const double v0 = w[0] * u0 + w[1] * u1 + w[2] * u2;
+    const double v1 = w[1] * u0 + w[3] * u1 + w[4] * u2;
+    const double v2 = w[2] * u0 + w[4] * u1 + w[5] * u2;
+    const double p0 = c_rho * g.y0 + c_zeta * u0, p1 = c_rho * g.y1 + c_zeta * u1,
+                 p2 = c_rho * g.y2 + c_zeta * u2;
+    const double q0 = c_zeta * g.z0, q1 = c_zeta * g.z1, q2 = c_zeta * g.z2;
+    const double a0 = k->x[0][i], a1 = k->x[1][i], a2 = k->x[2][i];
+    k->j(0, i) = s * -(c_rho * g.z0 + c_zeta * v0);
+    k->j(1, i) = s * -(c_rho * g.z1 + c_zeta * v1);
+    k->j(2, i) = s * -(c_rho * g.z2 + c_zeta * v2);
+    k->j(3, i) = s * (p0 * a0 + q0 * g.y0);
+    k->j(4, i) = s * (p0 * a1 + p1 * a0 + q0 * g.y1 + q1 * g.y0);
+    k->j(5, i) = s * (p0 * a2 + p2 * a0 + q0 * g.y2 + q2 * g.y0);
+    k->j(6, i) = s * (p1 * a1 + q1 * g.y1);
+    k->j(7, i) = s * (p1 * a2 + p2 * a1 + q1 * g.y2 + q2 * g.y1);
+    k->j(8, i) = s * (p2 * a2 + q2 * g.y2);
+    k->j(9, i) = s * d_field + (s - 1.0);
+  }
+}
+
+// rho'(s), the curvature weight and the cost of samples [0, m) (k->e set; skipped samples have
+// e = 0 and are masked out of the cost by `use`).
+void BlockLoss(const MagLoss& loss, int m, const uint8_t* use, Block* k, CostSum* cost) {
+  switch (loss.kind) {
+    case RobustLoss::Kind::kNone:
+      for (int i = 0; i < m; ++i) {
+        const double s = k->e[i] * k->e[i];
+        cost->plain += use[i] ? s : 0.0;
+        k->d[i] = 1.0;
+        k->omega[i] = 1.0;
+      }
+      return;
+    case RobustLoss::Kind::kHuber:
+      for (int i = 0; i < m; ++i) {
+        const double ae = std::fabs(k->e[i]), s = ae * ae;
+        const bool inside = s <= loss.b;
+        const double d = inside ? 1.0 : loss.a / ae;
+        cost->plain += use[i] ? (inside ? s : 2.0 * loss.a * ae - loss.b) : 0.0;
+        k->d[i] = d;
+        k->omega[i] = d;  // outside the corner rho' + 2 s rho'' vanishes: the fallback rho'
+      }
+      return;
+    case RobustLoss::Kind::kCauchy:
+      break;
+  }
+  // Factors of 1 + s/c^2 below 2^100 multiply up in groups of 8 (below 2^800), each group's
+  // product split by frexp; larger ones (residuals beyond 1e15 sigmas) take their own log.
+  double factor[kBlock];
+  double lost[kBlock];
+  int big = 0;
+  for (int i = 0; i < m; ++i) {
+    const double s = k->e[i] * k->e[i];
+    const double t = 1.0 + s * loss.c;
+    const double inv = 1.0 / t;
+    const double curved = inv + 2.0 * s * (-loss.c * (inv * inv));
+    k->d[i] = inv;
+    const double keep = use[i] ? 1.0 : 0.0;
+    const double curved_ok = curved > 1e-9 * inv ? 1.0 : 0.0;  // blends by multiplication (exact)
+    k->omega[i] = curved_ok * curved + (1.0 - curved_ok) * inv;
+    const bool small = t < 0x1p100;
+    factor[i] = (use[i] != 0) & small ? t : 1.0;
+    lost[i] = keep * ((s * loss.c - (t - 1.0)) * inv);
+    big += (use[i] != 0) & !small ? 1 : 0;
+  }
+  for (int i = 0; i < m; ++i) cost->lost += lost[i];
+  for (int i = 0; big > 0 && i < m; ++i) {
+    const double t = 1.0 + k->e[i] * k->e[i] * loss.c;
+    if (use[i] && !(t < 0x1p100)) cost->plain += loss.b * std::log(t);
+  }
+  for (int i0 = 0; i0 < m; i0 += 8) {
+    double prod = 1.0;
+    for (int i = i0; i < std::min(m, i0 + 8); ++i) prod *= factor[i];
+    int e1 = 0, e2 = 0;
+    const double f = std::frexp(prod, &e1);
+    cost->mantissa = std::frexp(cost->mantissa * f, &e2);
+    cost->exponent += e1 + e2;
+  }
 }
 
 struct Point {
@@ -161,41 +275,69 @@ void AccumulateMagNormalEquations(const std::vector<Eigen::Vector3d>& raw, const
   internal::AccumulateMag(raw, params, sigma, loss, jacobian, jacobian, skip, ne, distances);
 }
 
+void MagLoss::Evaluate(double e, double rho[3]) const {
+  const double s = e * e;
+  rho[0] = s;
+  rho[1] = 1.0;
+  rho[2] = 0.0;
+  if (kind == RobustLoss::Kind::kHuber && s > b) {
+    const double ae = std::fabs(e);
+    rho[0] = 2.0 * a * ae - b;
+    rho[1] = a / ae;
+    rho[2] = -rho[1] / (2.0 * s);
+  } else if (kind == RobustLoss::Kind::kCauchy) {
+    const double t = 1.0 + s * c;
+    const double inv = 1.0 / t;
+    rho[0] = b * std::log(t);
+    rho[1] = inv;
+    rho[2] = -c * (inv * inv);
+  }
+}
+
 void internal::AccumulateMag(const std::vector<Eigen::Vector3d>& raw, const MagParams& params,
                              double sigma, const RobustLoss& loss, bool gradient, bool hessian,
                              const std::vector<uint8_t>* skip, MagNormalEquations* ne,
                              std::vector<double>* distances) {
   const bool jacobian = gradient || hessian;
-  const std::unique_ptr<ceres::LossFunction> loss_fn(NewCeresLoss(loss, kDefaultLossScale));
+  const MagLoss rho(loss, kDefaultLossScale);
   const Point x = PointOf(params);
   const double inv_sigma = 1.0 / sigma;
-  const size_t n = raw.size();
+  const int n = static_cast<int>(raw.size());
   *ne = MagNormalEquations();
-  if (distances != nullptr) distances->resize(n);
-  BlockSums block;
-  double J[10];
-  bool finite = true;
-  for (size_t i = 0; i < n; ++i) {
-    const double r = problems::MagEllipsoidDistanceJacobian(raw[i], x.v, x.w, x.b,
-                                                           jacobian ? J : nullptr);
-    if (distances != nullptr) (*distances)[i] = r;
-    if (skip != nullptr && (*skip)[i]) continue;
-    const double e = r * inv_sigma;
-    const LossTerms t = Loss(loss_fn.get(), e * e);
-    ne->cost += t.rho;
-    finite = finite && std::isfinite(r);
-    if (!jacobian) continue;
-    const int c = block.fill++;
-    for (int k = 0; k < 10; ++k) {
-      const double jk = J[k] * inv_sigma;
-      block.j(k, c) = jk;
-      block.jw(k, c) = t.omega * jk;
+  if (distances != nullptr) distances->resize(raw.size());
+  const auto k = std::make_unique<Block>();
+  uint8_t use[kBlock];
+  CostSum cost;
+  for (int i0 = 0; i0 < n; i0 += kBlock) {
+    const int m = std::min(kBlock, n - i0);
+    for (int i = 0; i < m; ++i) {
+      for (int c = 0; c < 3; ++c) k->x[c][i] = raw[i0 + i](c) - x.v[c];
+      use[i] = skip != nullptr && (*skip)[i0 + i] ? 0 : 1;
     }
-    block.gx(c) = t.d_rho * e;
-    if (block.fill == kBlock) block.Flush(hessian, ne);
+    if (jacobian) {
+      BlockDistances<true>(x.w, x.b, m, k.get());
+    } else {
+      BlockDistances<false>(x.w, x.b, m, k.get());
+    }
+    for (int i = 0; i < m; ++i) k->e[i] = use[i] ? k->r[i] * inv_sigma : 0.0;
+    if (distances != nullptr) std::copy(k->r, k->r + m, distances->data() + i0);
+    BlockLoss(rho, m, use, k.get(), &cost);
+    if (!jacobian) continue;
+    for (int i = 0; i < m; ++i) k->d[i] *= k->e[i] * inv_sigma;  // rho' x / sigma
+    for (int i = 0; i < m; ++i) k->omega[i] *= inv_sigma * inv_sigma;
+    for (int c = 0; c < 10 && skip != nullptr; ++c) {
+      for (int i = 0; i < m; ++i) k->j(c, i) = use[i] ? k->j(c, i) : 0.0;
+    }
+    for (int c = 0; c < 10; ++c) {
+      for (int i = 0; i < m; ++i) k->jw(c, i) = k->j(c, i) * k->omega[i];
+    }
+    const auto j = k->j.leftCols(m);
+    ne->g.noalias() += j * Eigen::Map<const Eigen::VectorXd>(k->d, m);
+    if (hessian) ne->h.triangularView<Eigen::Upper>() += k->jw.leftCols(m) * j.transpose();
   }
-  block.Flush(hessian, ne);
-  ne->finite = finite && std::isfinite(ne->cost) && ne->h.allFinite() && ne->g.allFinite();
+  ne->h.triangularView<Eigen::StrictlyLower>() = ne->h.transpose();
+  ne->cost = cost.Total(rho);
+  ne->finite = std::isfinite(ne->cost) && ne->h.allFinite() && ne->g.allFinite();
 }
 
 Eigen::MatrixXd MagTangentBasis(MagModel model, const MagParams& params) {

@@ -40,6 +40,19 @@ struct MagNormalEquations {
   bool finite = true;  // false when some residual or derivative was not finite
 };
 
+// The robust loss as the solver's kernel evaluates it: rho(s), rho'(s) and rho''(s) at s = e^2
+// for the whitened residual e, the values of ceres::HuberLoss / ceres::CauchyLoss::Evaluate
+// written out (no virtual call; Huber's sqrt(s) is |e|). The kernel sums Cauchy's cost without a
+// logarithm per sample (the logarithm of a product); Evaluate takes the logarithm, as Ceres does.
+struct MagLoss {
+  explicit MagLoss(const RobustLoss& loss, double default_scale = 3.0)
+      : kind(loss.kind), a(loss.ScaleOr(default_scale)), b(a * a), c(1.0 / b) {}
+  void Evaluate(double e, double rho[3]) const;
+
+  RobustLoss::Kind kind;
+  double a, b, c;  // the scale (sigmas), its square and 1 / its square
+};
+
 // One pass over `raw` at `params` with the noise `sigma` (units of raw) and the loss (its scale in
 // sigmas; 0 takes 3). With jacobian = false only the cost. `skip` (optional, size of raw) leaves
 // out the samples marked 1; `distances` (optional) receives every sample's r (skipped ones too).
