@@ -449,6 +449,75 @@ TEST(MagSolver, NormalEquationsAreTheSumOfTheResidualJacobians) {
   }
 }
 
+// The solver's written-out loss (MagLoss) gives rho, rho' and rho'' of Ceres' HuberLoss and
+// CauchyLoss (and the plain square without a loss) to 1e-12 relative, on both sides of the
+// corner, far out and at zero.
+TEST(MagSolver, WrittenOutLossEqualsCeresLoss) {
+  using calib::RobustLoss;
+  for (double scale : {1.0, 3.0, 7.5}) {
+    const calib::MagLoss none(RobustLoss::None(), 3.0), huber(RobustLoss::Huber(scale), 3.0),
+        cauchy(RobustLoss::Cauchy(scale), 3.0);
+    const ceres::HuberLoss ceres_huber(scale);
+    const ceres::CauchyLoss ceres_cauchy(scale);
+    for (double e : {0.0, 1e-9, -0.3, 0.999 * scale, -1.001 * scale, 2.5 * scale, -40.0, 1e6}) {
+      double mine[3], ref[3];
+      auto expect_equal = [&](const char* what) {
+        for (int k = 0; k < 3; ++k) {
+          EXPECT_NEAR(mine[k], ref[k], 1e-12 * std::fabs(ref[k]) + 1e-300)
+              << what << " scale " << scale << " e " << e << " rho[" << k << "]";
+        }
+      };
+      none.Evaluate(e, mine);
+      ref[0] = e * e;
+      ref[1] = 1.0;
+      ref[2] = 0.0;
+      expect_equal("none");
+      huber.Evaluate(e, mine);
+      ceres_huber.Evaluate(e * e, ref);
+      expect_equal("huber");
+      cauchy.Evaluate(e, mine);
+      ceres_cauchy.Evaluate(e * e, ref);
+      expect_equal("cauchy");
+    }
+  }
+  EXPECT_DOUBLE_EQ(calib::MagLoss(RobustLoss::Cauchy(), 3.0).a, 3.0);  // scale 0: the default
+}
+
+// The Cauchy cost, summed without a logarithm per sample, equals the per-sample sum of Ceres'
+// CauchyLoss over residuals from 1e-9 to 1e7 sigmas (blocks of every fill, products that would
+// overflow without the exponent kept apart, terms below the rounding of 1 + s/c^2).
+TEST(MagSolver, CauchyCostOverEveryScaleIsTheSumOfCeresLosses) {
+  std::mt19937_64 rng(47);
+  const Eigen::Matrix3d w = SpdUnitDet({0.85, 1.0, 1.2}, &rng);
+  const Eigen::Vector3d v(3, 4, 5);
+  for (int n : {1, 127, 128, 129, 1000}) {
+    auto points = EllipsoidPoints(v, w, 40, n, 0.0, &rng);
+    std::uniform_real_distribution<double> exponent(-9, 7);
+    for (auto& p : points) {
+      // Moved along the radius by 0.3 * 10^u (u uniform): distances of 10^u sigmas.
+      const Eigen::Vector3d radial = (p - v).normalized();
+      p += 0.3 * std::pow(10.0, exponent(rng)) * radial;
+    }
+    calib::MagParams at;
+    at.offset = v;
+    at.matrix = w;
+    at.field = 40.0;
+    const ceres::CauchyLoss cauchy(3.0);
+    double sum = 0;
+    for (const auto& p : points) {
+      const double x = MagEllipsoidDistance<double>(p, v, w, 40.0) / 0.3;
+      double rho[3];
+      cauchy.Evaluate(x * x, rho);
+      sum += rho[0];
+    }
+    calib::MagNormalEquations ne;
+    calib::AccumulateMagNormalEquations(points, at, 0.3, calib::RobustLoss::Cauchy(3.0), false,
+                                        nullptr, &ne, nullptr);
+    EXPECT_NEAR(ne.cost, sum, 1e-12 * sum + 1e-15) << "n " << n;
+    EXPECT_TRUE(ne.finite);
+  }
+}
+
 // g is half the derivative of the cost the solver minimises (central differences of the cost in
 // each ambient parameter), for every loss.
 TEST(MagSolver, GradientIsTheDerivativeOfTheCost) {
