@@ -305,7 +305,7 @@ void internal::AccumulateMag(const std::vector<Eigen::Vector3d>& raw, const MagP
   const int n = static_cast<int>(raw.size());
   *ne = MagNormalEquations();
   if (distances != nullptr) distances->resize(raw.size());
-  const auto k = std::make_unique<Block>();
+  const std::unique_ptr<Block> k(new Block);  // default-initialised: no 25 kB of zeros per pass
   uint8_t use[kBlock];
   CostSum cost;
   for (int i0 = 0; i0 < n; i0 += kBlock) {
