@@ -4,8 +4,9 @@
 // Every sample i has the whitened residual x_i = r_i / sigma (r_i the first-order orthogonal
 // distance, problems/mag_ellipsoid.h MagEllipsoidAnalyticResidual) with ambient Jacobian row
 // j_i = dx_i / dparams over [V0 V1 V2 w00 w01 w02 w11 w12 w22 B], and the robust loss rho of
-// s = x^2 (calib's RobustLoss as the ceres::LossFunction NewCeresLoss makes). One pass over the
-// samples accumulates
+// s = x^2 (calib's RobustLoss, evaluated as MagLoss: the values of the ceres::LossFunction
+// NewCeresLoss makes). One pass over the samples, a block of 128 at a time in plain loops the
+// compiler vectorises, accumulates
 //
 //   cost = sum rho(s_i),   g = sum rho'(s_i) x_i j_i   (half the gradient of cost),
 //   H    = sum omega_i j_i j_i',  omega = rho' + 2 s rho'' where that is positive, else rho'
