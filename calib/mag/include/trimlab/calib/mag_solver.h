@@ -4,8 +4,9 @@
 // Every sample i has the whitened residual x_i = r_i / sigma (r_i the first-order orthogonal
 // distance, problems/mag_ellipsoid.h MagEllipsoidAnalyticResidual) with ambient Jacobian row
 // j_i = dx_i / dparams over [V0 V1 V2 w00 w01 w02 w11 w12 w22 B], and the robust loss rho of
-// s = x^2 (calib's RobustLoss as the ceres::LossFunction NewCeresLoss makes). One pass over the
-// samples accumulates
+// s = x^2 (calib's RobustLoss, evaluated as MagLoss: the values of the ceres::LossFunction
+// NewCeresLoss makes). One pass over the samples, a block of 128 at a time in plain loops the
+// compiler vectorises, accumulates
 //
 //   cost = sum rho(s_i),   g = sum rho'(s_i) x_i j_i   (half the gradient of cost),
 //   H    = sum omega_i j_i j_i',  omega = rho' + 2 s rho'' where that is positive, else rho'
@@ -38,6 +39,19 @@ struct MagNormalEquations {
   Eigen::Matrix<double, 10, 1> g = Eigen::Matrix<double, 10, 1>::Zero();
   double cost = 0;
   bool finite = true;  // false when some residual or derivative was not finite
+};
+
+// The robust loss as the solver's kernel evaluates it: rho(s), rho'(s) and rho''(s) at s = e^2
+// for the whitened residual e, the values of ceres::HuberLoss / ceres::CauchyLoss::Evaluate
+// written out (no virtual call; Huber's sqrt(s) is |e|). The kernel sums Cauchy's cost without a
+// logarithm per sample (the logarithm of a product); Evaluate takes the logarithm, as Ceres does.
+struct MagLoss {
+  explicit MagLoss(const RobustLoss& loss, double default_scale = 3.0)
+      : kind(loss.kind), a(loss.ScaleOr(default_scale)), b(a * a), c(1.0 / b) {}
+  void Evaluate(double e, double rho[3]) const;
+
+  RobustLoss::Kind kind;
+  double a, b, c;  // the scale (sigmas), its square and 1 / its square
 };
 
 // One pass over `raw` at `params` with the noise `sigma` (units of raw) and the loss (its scale in
