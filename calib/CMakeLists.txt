@@ -68,3 +68,7 @@ target_link_libraries(trimlab_calib PUBLIC trimlab::trim trimlab::report trimlab
                                            trimlab::estimators
                                     PRIVATE trimlab::problems Ceres::ceres glog::glog
                                             nlohmann_json::nlohmann_json)
+# The magnetometer solver's per-sample kernel (plain loops over samples stored as arrays) vectorises
+# only when square roots need not set errno and floating-point operations may be assumed not to
+# trap; neither changes a result (no reassociation, no fast-math).
+set_source_files_properties(mag/mag_solver.cc PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
