@@ -268,19 +268,6 @@ TEST(TrimMerge, ConcurrentSectionWritesKeepEverySection) {
   }
 }
 
-// A whole shell command line, its output and exit code (RunCli for commands not of trimlab).
-CliResult RunShell(const std::string& cmd) {
-  CliResult r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  size_t n;
-  while ((n = fread(buf, 1, sizeof(buf), p)) > 0) r.out.append(buf, n);
-  const int status = pclose(p);
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return r;
-}
-
 TEST(Cli, FifoNamedLikeAnHdf5FileIsRefusedWithoutBlocking) {
   const std::string fifo = TempPath("x.h5");
   ASSERT_EQ(mkfifo(fifo.c_str(), 0644), 0);

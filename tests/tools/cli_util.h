@@ -17,11 +17,10 @@ struct CliResult {
   std::string out;  // stdout and stderr together
 };
 
-// Runs `trimlab <args>` through the shell (args are passed as written: quote paths yourself).
-inline CliResult RunCli(const std::string& args) {
+// Runs a whole shell command line and captures its output (stdout and stderr) and exit code.
+inline CliResult RunShell(const std::string& command_line) {
   CliResult r;
-  const std::string cmd = std::string(TRIMLAB_CLI) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
+  FILE* p = popen((command_line + " 2>&1").c_str(), "r");
   if (p == nullptr) return r;
   char buf[4096];
   size_t n;
@@ -29,6 +28,11 @@ inline CliResult RunCli(const std::string& args) {
   const int status = pclose(p);
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   return r;
+}
+
+// Runs `trimlab <args>` through the shell (args are passed as written: quote paths yourself).
+inline CliResult RunCli(const std::string& args) {
+  return RunShell(std::string(TRIMLAB_CLI) + " " + args);
 }
 
 inline void WriteText(const std::string& path, const std::string& text) {

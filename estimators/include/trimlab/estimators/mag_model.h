@@ -41,18 +41,16 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
+#include "trimlab/estimators/types.h"  // Vec3<T>, Mat3<T>
+
 namespace trimlab {
 
-template <typename T>
-using MagVec3 = Eigen::Matrix<T, 3, 1>;
-template <typename T>
-using MagMat3 = Eigen::Matrix<T, 3, 3>;
 
 // ---- storage of a symmetric 3x3 matrix --------------------------------------------------------
 
 template <typename T>
-MagMat3<T> SymmetricFromUpper(const T* w) {
-  MagMat3<T> m;
+Mat3<T> SymmetricFromUpper(const T* w) {
+  Mat3<T> m;
   m << w[0], w[1], w[2],  //
       w[1], w[3], w[4],   //
       w[2], w[4], w[5];
@@ -60,7 +58,7 @@ MagMat3<T> SymmetricFromUpper(const T* w) {
 }
 
 template <typename T>
-void UpperFromSymmetric(const MagMat3<T>& m, T* w) {
+void UpperFromSymmetric(const Mat3<T>& m, T* w) {
   w[0] = m(0, 0);
   w[1] = m(0, 1);
   w[2] = m(0, 2);
@@ -73,7 +71,7 @@ void UpperFromSymmetric(const MagMat3<T>& m, T* w) {
 
 // Calibrated reading W * (raw - V).
 template <typename T>
-MagVec3<T> MagCorrect(const MagVec3<T>& raw, const MagVec3<T>& offset, const MagMat3<T>& w) {
+Vec3<T> MagCorrect(const Vec3<T>& raw, const Vec3<T>& offset, const Mat3<T>& w) {
   return w * (raw - offset);
 }
 
@@ -88,11 +86,11 @@ MagVec3<T> MagCorrect(const MagVec3<T>& raw, const MagVec3<T>& offset, const Mag
 // samples by the local stretch of the ellipsoid. A reading at the centre (y = 0) has no
 // direction; it gets r = -B without a derivative instead of a division by zero.
 template <typename T>
-T MagEllipsoidDistance(const MagVec3<T>& raw, const MagVec3<T>& offset, const MagMat3<T>& w,
+T MagEllipsoidDistance(const Vec3<T>& raw, const Vec3<T>& offset, const Mat3<T>& w,
                        const T& field) {
   using std::sqrt;
-  const MagVec3<T> y = w * (raw - offset);
-  const MagVec3<T> z = w * y;
+  const Vec3<T> y = w * (raw - offset);
+  const Vec3<T> z = w * y;
   const T zz = z.squaredNorm();
   if (!(zz > T(0))) return -field;
   const T rho = sqrt(y.squaredNorm());
@@ -102,24 +100,24 @@ T MagEllipsoidDistance(const MagVec3<T>& raw, const MagVec3<T>& offset, const Ma
 // A fitted magnetometer model (double in the workbench, float on a device).
 template <typename T>
 struct MagEllipsoidModel {
-  MagVec3<T> offset = MagVec3<T>::Zero();        // V, units of raw
-  MagMat3<T> matrix = MagMat3<T>::Identity();    // W, symmetric, det 1
+  Vec3<T> offset = Vec3<T>::Zero();        // V, units of raw
+  Mat3<T> matrix = Mat3<T>::Identity();    // W, symmetric, det 1
   T field = T(1);                                // B, units of raw
 
-  MagVec3<T> Correct(const MagVec3<T>& raw) const { return MagCorrect(raw, offset, matrix); }
-  T Distance(const MagVec3<T>& raw) const { return MagEllipsoidDistance(raw, offset, matrix, field); }
+  Vec3<T> Correct(const Vec3<T>& raw) const { return MagCorrect(raw, offset, matrix); }
+  T Distance(const Vec3<T>& raw) const { return MagEllipsoidDistance(raw, offset, matrix, field); }
   // Magnitude of the calibrated reading relative to B, minus 1 (a runtime disturbance cue).
-  T RelativeFieldError(const MagVec3<T>& raw) const { return Correct(raw).norm() / field - T(1); }
+  T RelativeFieldError(const Vec3<T>& raw) const { return Correct(raw).norm() / field - T(1); }
 };
 
 // ---- the symmetric, unit-determinant chart ------------------------------------------------------
 
 // S(delta) for a tangent vector of size 5 (full) or 2 (diagonal only).
 template <typename T>
-MagMat3<T> SymmetricTracelessFromTangent(const T* delta, int tangent_size) {
+Mat3<T> SymmetricTracelessFromTangent(const T* delta, int tangent_size) {
   const T r2 = T(0.70710678118654752440);  // 1/sqrt(2)
   const T r6 = T(0.40824829046386301637);  // 1/sqrt(6)
-  MagMat3<T> s = MagMat3<T>::Zero();
+  Mat3<T> s = Mat3<T>::Zero();
   s(0, 0) = delta[0] * r2 + delta[1] * r6;
   s(1, 1) = -delta[0] * r2 + delta[1] * r6;
   s(2, 2) = T(-2) * delta[1] * r6;
@@ -133,7 +131,7 @@ MagMat3<T> SymmetricTracelessFromTangent(const T* delta, int tangent_size) {
 
 // The tangent coordinates <S, E_k> of a symmetric matrix (its trace part is dropped).
 template <typename T>
-void TangentFromSymmetric(const MagMat3<T>& s, int tangent_size, T* delta) {
+void TangentFromSymmetric(const Mat3<T>& s, int tangent_size, T* delta) {
   const T r2 = T(0.70710678118654752440);
   const T r6 = T(0.40824829046386301637);
   delta[0] = (s(0, 0) - s(1, 1)) * r2;
@@ -149,18 +147,18 @@ void TangentFromSymmetric(const MagMat3<T>& s, int tangent_size, T* delta) {
 // polynomial (truncation below 1e-17 relative once |S|/2^k <= 1/4). Arithmetic only, so it also
 // runs on ceres::Jet.
 template <typename T>
-MagMat3<T> SymmetricExp(const MagMat3<T>& s) {
+Mat3<T> SymmetricExp(const Mat3<T>& s) {
   using std::sqrt;
   T norm = sqrt(s.squaredNorm());
   int squarings = 0;
-  MagMat3<T> a = s;
+  Mat3<T> a = s;
   while (norm > T(0.25) && squarings < 40) {
     a *= T(0.5);
     norm *= T(0.5);
     ++squarings;
   }
-  MagMat3<T> result = MagMat3<T>::Identity();
-  MagMat3<T> term = MagMat3<T>::Identity();
+  Mat3<T> result = Mat3<T>::Identity();
+  Mat3<T> term = Mat3<T>::Identity();
   for (int k = 1; k <= 12; ++k) {
     term = term * a / T(k);
     result += term;
@@ -172,9 +170,9 @@ MagMat3<T> SymmetricExp(const MagMat3<T>& s) {
 // Cholesky factor L (lower, positive diagonal) of a symmetric positive-definite 3x3 matrix.
 // Returns false when m is not positive definite.
 template <typename T>
-bool Cholesky3(const MagMat3<T>& m, MagMat3<T>* l) {
+bool Cholesky3(const Mat3<T>& m, Mat3<T>* l) {
   using std::sqrt;
-  MagMat3<T>& L = *l;
+  Mat3<T>& L = *l;
   L.setZero();
   if (!(m(0, 0) > T(0))) return false;
   L(0, 0) = sqrt(m(0, 0));
@@ -194,9 +192,9 @@ bool Cholesky3(const MagMat3<T>& m, MagMat3<T>* l) {
 // false when x is not positive definite.
 template <typename T>
 bool UnitDetSpdPlus(const T* x, const T* delta, int tangent_size, T* x_plus_delta) {
-  MagMat3<T> l;
+  Mat3<T> l;
   if (!Cholesky3(SymmetricFromUpper(x), &l)) return false;
-  MagMat3<T> y = l * SymmetricExp(SymmetricTracelessFromTangent(delta, tangent_size)) *
+  Mat3<T> y = l * SymmetricExp(SymmetricTracelessFromTangent(delta, tangent_size)) *
                  l.transpose();
   y = T(0.5) * (y + y.transpose());
   // det(y) = det(x) exactly in exact arithmetic; dividing by its cube root removes the rounding
@@ -210,13 +208,13 @@ bool UnitDetSpdPlus(const T* x, const T* delta, int tangent_size, T* x_plus_delt
 // Matrix logarithm of a symmetric positive-definite 3x3 matrix (eigen-decomposition; plain
 // floating point only). Returns false when m is not positive definite.
 template <typename T>
-bool SymmetricLog(const MagMat3<T>& m, MagMat3<T>* log_m) {
+bool SymmetricLog(const Mat3<T>& m, Mat3<T>* log_m) {
   using std::log;
-  Eigen::SelfAdjointEigenSolver<MagMat3<T>> eig(m);
+  Eigen::SelfAdjointEigenSolver<Mat3<T>> eig(m);
   if (eig.info() != Eigen::Success) return false;
-  const MagVec3<T> ev = eig.eigenvalues();
+  const Vec3<T> ev = eig.eigenvalues();
   if (!(ev.minCoeff() > T(0))) return false;
-  const MagVec3<T> log_ev(log(ev(0)), log(ev(1)), log(ev(2)));
+  const Vec3<T> log_ev(log(ev(0)), log(ev(1)), log(ev(2)));
   *log_m = eig.eigenvectors() * log_ev.asDiagonal() * eig.eigenvectors().transpose();
   return true;
 }
@@ -224,11 +222,11 @@ bool SymmetricLog(const MagMat3<T>& m, MagMat3<T>* log_m) {
 // Minus(Y, X) = tangent coordinates of log(L^-1 Y L^-T), X = L L^T (plain floating point only).
 template <typename T>
 bool UnitDetSpdMinus(const T* y, const T* x, int tangent_size, T* y_minus_x) {
-  MagMat3<T> l;
+  Mat3<T> l;
   if (!Cholesky3(SymmetricFromUpper(x), &l)) return false;
-  const MagMat3<T> l_inv = l.inverse();
-  const MagMat3<T> m = l_inv * SymmetricFromUpper(y) * l_inv.transpose();
-  MagMat3<T> log_m;
+  const Mat3<T> l_inv = l.inverse();
+  const Mat3<T> m = l_inv * SymmetricFromUpper(y) * l_inv.transpose();
+  Mat3<T> log_m;
   if (!SymmetricLog<T>(T(0.5) * (m + m.transpose()), &log_m)) return false;
   TangentFromSymmetric(log_m, tangent_size, y_minus_x);
   return true;

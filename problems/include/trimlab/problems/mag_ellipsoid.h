@@ -44,8 +44,8 @@ class MagEllipsoidResidual {
 
   template <typename T>
   bool operator()(const T* offset, const T* w_upper, const T* field, T* residual) const {
-    const Eigen::Map<const MagVec3<T>> v(offset);
-    const MagMat3<T> w = SymmetricFromUpper(w_upper);
+    const Eigen::Map<const Vec3<T>> v(offset);
+    const Mat3<T> w = SymmetricFromUpper(w_upper);
     residual[0] = MagEllipsoidDistance<T>(raw_.cast<T>(), v, w, field[0]) * T(inv_sigma_);
     return true;
   }
