@@ -8,6 +8,9 @@ dir=${1:-build}
 type=${2:-Release}
 shift $(( $# > 2 ? 2 : $# ))
 jobs=${TRIMLAB_JOBS:-$(nproc)}
+# Paths inside the checkout reach ccache relative to it, so another clone of the same sources
+# (CI's fresh one) hits the same cache.
+export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(pwd)}"
 cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE="$type" -DCMAKE_CXX_COMPILER_LAUNCHER=ccache \
       -DTRIMLAB_WERROR=ON "$@" > "$dir.configure.log" 2>&1 || { cat "$dir.configure.log"; exit 1; }
 targets=()
