@@ -483,6 +483,21 @@ TEST(MagSolver, WrittenOutLossEqualsCeresLoss) {
   EXPECT_DOUBLE_EQ(calib::MagLoss(RobustLoss::Cauchy(), 3.0).a, 3.0);  // scale 0: the default
 }
 
+// The reference: Ceres' CauchyLoss (scale 3) summed over the whitened distances (sigma 0.3 uT,
+// field 40 uT) of `points` from the ellipsoid (v, w).
+double CeresCauchyCost(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& v,
+                       const Eigen::Matrix3d& w) {
+  const ceres::CauchyLoss cauchy(3.0);
+  double sum = 0;
+  for (const auto& p : points) {
+    const double x = MagEllipsoidDistance<double>(p, v, w, 40.0) / 0.3;
+    double rho[3];
+    cauchy.Evaluate(x * x, rho);
+    sum += rho[0];
+  }
+  return sum;
+}
+
 // The Cauchy cost, summed without a logarithm per sample, equals the per-sample sum of Ceres'
 // CauchyLoss over residuals from 1e-9 to 1e7 sigmas (blocks of every fill, products that would
 // overflow without the exponent kept apart, terms below the rounding of 1 + s/c^2).
@@ -502,14 +517,7 @@ TEST(MagSolver, CauchyCostOverEveryScaleIsTheSumOfCeresLosses) {
     at.offset = v;
     at.matrix = w;
     at.field = 40.0;
-    const ceres::CauchyLoss cauchy(3.0);
-    double sum = 0;
-    for (const auto& p : points) {
-      const double x = MagEllipsoidDistance<double>(p, v, w, 40.0) / 0.3;
-      double rho[3];
-      cauchy.Evaluate(x * x, rho);
-      sum += rho[0];
-    }
+    const double sum = CeresCauchyCost(points, v, w);
     calib::MagNormalEquations ne;
     calib::AccumulateMagNormalEquations(points, at, 0.3, calib::RobustLoss::Cauchy(3.0), false,
                                         nullptr, &ne, nullptr);
@@ -568,14 +576,7 @@ TEST(MagSolver, CauchyCostOverManyFarOutliersIsTheSumOfCeresLosses) {
   at.offset = v;
   at.matrix = w;
   at.field = 40.0;
-  const ceres::CauchyLoss cauchy(3.0);
-  double sum = 0;
-  for (const auto& p : points) {
-    const double x = MagEllipsoidDistance<double>(p, v, w, 40.0) / 0.3;
-    double rho[3];
-    cauchy.Evaluate(x * x, rho);
-    sum += rho[0];
-  }
+  const double sum = CeresCauchyCost(points, v, w);
   calib::MagNormalEquations ne;
   calib::AccumulateMagNormalEquations(points, at, 0.3, calib::RobustLoss::Cauchy(3.0), true,
                                       nullptr, &ne, nullptr);

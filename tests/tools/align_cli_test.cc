@@ -20,12 +20,6 @@ namespace {
 
 constexpr double kDeg = trimlab::kDegPerRad;
 
-bool Exists(const std::string& path) {
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f) std::fclose(f);
-  return f != nullptr;
-}
-
 struct AlignFiles {
   std::string capture, poses, trim;
   Quat<double> q_product_sensor;

@@ -17,12 +17,6 @@
 namespace trimlab::testing {
 namespace {
 
-bool Exists(const std::string& path) {
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f) std::fclose(f);
-  return f != nullptr;
-}
-
 // White noise of density `gyro_density` (rad/s/sqrt(Hz)) and `accel_density` (m/s^2/sqrt(Hz))
 // at 100 Hz, `rows` samples; `gap_at` >= 0 skips 0.3 s of time there; `scale` divides the
 // samples (raw counts when > 1).

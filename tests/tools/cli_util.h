@@ -35,6 +35,13 @@ inline CliResult RunCli(const std::string& args) {
   return RunShell(std::string(TRIMLAB_CLI) + " " + args);
 }
 
+// True when `path` names a file that can be opened for reading.
+inline bool Exists(const std::string& path) {
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (f) std::fclose(f);
+  return f != nullptr;
+}
+
 inline void WriteText(const std::string& path, const std::string& text) {
   std::ofstream(path, std::ios::binary) << text;
 }

@@ -15,12 +15,6 @@
 namespace trimlab::testing {
 namespace {
 
-bool Exists(const std::string& path) {
-  FILE* f = std::fopen(path.c_str(), "rb");
-  if (f) std::fclose(f);
-  return f != nullptr;
-}
-
 // A simulated tumble (or another mag scenario) written as CSV; returns its path.
 std::string SimulatedCapture(const std::string& scenario, uint64_t seed, double duration_s,
                              sim::SimConfig* config_out = nullptr) {
